@@ -1,1 +1,1 @@
-//! placeholder until the crate lands
+pub mod trees;

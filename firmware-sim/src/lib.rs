@@ -1,1 +1,10 @@
-//! placeholder until the crate lands
+//! Fixed-step plant simulators for the domains of the Binary Action Search paper, and (later)
+//! the closed loop that runs `bas-runtime` against them.
+//!
+//! Everything here is deterministic: the only source of randomness is the generator the caller
+//! passes in, so a seeded run is reproducible bit for bit.
+
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod plants;

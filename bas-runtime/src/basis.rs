@@ -1,0 +1,521 @@
+//! Basis functions: the paper's RBF grid, polynomials, and tree ensembles.
+//!
+//! This is the only implementation of the features: the trainer builds its feature
+//! matrices by calling [`Basis::for_each_feature`] on a loaded policy, so what was trained
+//! is what is deployed.
+//!
+//! Inputs reach a basis already normalised (see [`Policy::normalise`](crate::Policy)).
+//! A basis computes one value per *block* (one block per decision choice): a linear basis
+//! as the dot product of its features with that block's weights, a tree ensemble as the
+//! mean leaf of that block's trees.
+
+use serde::{Deserialize, Serialize};
+
+use crate::le::{F32s, U32s};
+use crate::math::MathKernel;
+use crate::seq::Bounded;
+use crate::Error;
+
+/// Most inputs a basis takes (state plus action variables).
+pub const MAX_INPUTS: usize = 16;
+/// Most features of a linear basis.
+pub const MAX_FEATURES: usize = 4096;
+/// Largest exponent in a polynomial term.
+pub const MAX_EXPONENT: u8 = 8;
+/// Deepest tree a tree ensemble may hold; bounds both validation memory and query time.
+pub const MAX_TREE_DEPTH: usize = 128;
+/// Bytes of one tree node: `feature: u16`, `reserved: u16 = 0`, `value: f32`, `right: u32`.
+pub const TREE_NODE_BYTES: usize = 12;
+/// The `feature` of a leaf node.
+pub const LEAF: u16 = u16::MAX;
+
+/// The radial function of an RBF grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[serde(rename_all = "kebab-case")]
+pub enum RbfKernel {
+    /// `exp(-||x - c|| / (2 sigma^2))`, the distance kernel exactly as printed in the
+    /// paper's section 5.1.
+    Distance,
+    /// The Gaussian `exp(-||x - c||^2 / (2 sigma^2))`.
+    Gaussian,
+}
+
+/// An optional constant feature followed by radial functions centred on a grid: the
+/// Cartesian product of per-input level lists, the last input varying fastest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Rbf<'a> {
+    constant: bool,
+    kernel: RbfKernel,
+    sigma: f32,
+    counts: Bounded<u8, MAX_INPUTS>,
+    #[serde(borrow)]
+    levels: F32s<'a>,
+}
+
+/// A polynomial basis: one feature per term, each a product of input powers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Poly<'a> {
+    inputs: u8,
+    /// `terms x inputs` exponents, one row per term.
+    #[serde(borrow)]
+    exponents: &'a [u8],
+}
+
+/// A tree ensemble: for every block, `trees_per_block` regression trees in pre-order.
+///
+/// A split node at index `i` goes to `i + 1` when `x[feature] < value` and to `right`
+/// otherwise; a leaf (`feature == LEAF`) returns `value`. Loading checks that every tree
+/// is a complete pre-order layout inside its own node range, so a walk always ends at a
+/// leaf within [`MAX_TREE_DEPTH`] steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Trees<'a> {
+    inputs: u8,
+    trees_per_block: u16,
+    #[serde(borrow)]
+    roots: U32s<'a>,
+    #[serde(borrow)]
+    nodes: &'a [u8],
+}
+
+/// The approximation architecture of a policy.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Basis<'a> {
+    /// Radial basis functions on a grid (section 5.1).
+    #[serde(borrow)]
+    Rbf(Rbf<'a>),
+    /// Polynomial terms (section 5.2).
+    #[serde(borrow)]
+    Poly(Poly<'a>),
+    /// Extra-Trees regression trees (section 5.3).
+    #[serde(borrow)]
+    Trees(Trees<'a>),
+}
+
+/// One decoded tree node.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TreeNode {
+    /// Split input, or [`LEAF`].
+    pub feature: u16,
+    /// Threshold of a split, value of a leaf.
+    pub value: f32,
+    /// Absolute index of a split's right child (0 for a leaf).
+    pub right: u32,
+}
+
+impl<'a> Rbf<'a> {
+    /// Builds an RBF grid from its parts (checked when the policy loads).
+    pub fn new(
+        constant: bool,
+        kernel: RbfKernel,
+        sigma: f32,
+        counts: &[u8],
+        levels: F32s<'a>,
+    ) -> Result<Self, Error> {
+        Ok(Rbf {
+            constant,
+            kernel,
+            sigma,
+            counts: Bounded::from_slice(counts)?,
+            levels,
+        })
+    }
+
+    /// Whether feature 0 is the constant 1.
+    pub fn constant(&self) -> bool {
+        self.constant
+    }
+
+    /// The radial function.
+    pub fn kernel(&self) -> RbfKernel {
+        self.kernel
+    }
+
+    /// The width `sigma`.
+    pub fn sigma(&self) -> f32 {
+        self.sigma
+    }
+
+    /// Number of grid levels per input.
+    pub fn counts(&self) -> &[u8] {
+        self.counts.as_slice()
+    }
+
+    /// All levels, input after input.
+    pub fn levels(&self) -> F32s<'a> {
+        self.levels
+    }
+
+    fn centres(&self) -> usize {
+        self.counts().iter().map(|&c| c as usize).product()
+    }
+
+    fn check(&self) -> Result<(), Error> {
+        let counts = self.counts();
+        if counts.is_empty() || counts.contains(&0) {
+            return Err(Error::RbfGrid);
+        }
+        if !(self.sigma.is_finite() && self.sigma > 0.0) {
+            return Err(Error::RbfGrid);
+        }
+        // Saturating, so a huge grid cannot overflow before it is rejected.
+        let centres = counts
+            .iter()
+            .fold(1usize, |p, &c| p.saturating_mul(c as usize));
+        if centres + usize::from(self.constant) > MAX_FEATURES {
+            return Err(Error::RbfGrid);
+        }
+        let levels: usize = counts.iter().map(|&c| c as usize).sum();
+        if self.levels.len() != levels {
+            return Err(Error::RbfGrid);
+        }
+        F32s::new_checked(self.levels.as_bytes())?;
+        let two_s2 = 2.0 * self.sigma * self.sigma;
+        if !(two_s2.is_finite() && two_s2 > 0.0) {
+            return Err(Error::RbfGrid);
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn for_each_feature(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
+        if self.constant {
+            f(1.0);
+        }
+        let counts = self.counts();
+        let n = counts.len();
+        let mut start = [0usize; MAX_INPUTS];
+        let mut acc = 0usize;
+        for (s, &c) in start.iter_mut().zip(counts) {
+            *s = acc;
+            acc += c as usize;
+        }
+        let two_s2 = 2.0 * self.sigma * self.sigma;
+        let mut idx = [0u8; MAX_INPUTS];
+        for _ in 0..self.centres() {
+            let mut r2 = 0.0f32;
+            for ((&x, &s), &i) in z.iter().zip(&start).zip(&idx).take(n) {
+                let d = x - self.levels.get(s + i as usize);
+                r2 += d * d;
+            }
+            let r = match self.kernel {
+                RbfKernel::Distance => kernel.sqrt(r2),
+                RbfKernel::Gaussian => r2,
+            };
+            f(kernel.exp(-r / two_s2));
+            // Odometer step, last input fastest.
+            for (i, &c) in idx.iter_mut().zip(counts).rev() {
+                *i += 1;
+                if *i < c {
+                    break;
+                }
+                *i = 0;
+            }
+        }
+    }
+}
+
+impl<'a> Poly<'a> {
+    /// Builds a polynomial basis from a `terms x inputs` exponent table.
+    pub fn new(inputs: u8, exponents: &'a [u8]) -> Self {
+        Poly { inputs, exponents }
+    }
+
+    /// Number of inputs.
+    pub fn inputs(&self) -> usize {
+        self.inputs as usize
+    }
+
+    /// The exponent table, one row of `inputs` exponents per term.
+    pub fn exponents(&self) -> &'a [u8] {
+        self.exponents
+    }
+
+    fn terms(&self) -> usize {
+        self.exponents.len() / self.inputs().max(1)
+    }
+
+    fn check(&self) -> Result<(), Error> {
+        let n = self.inputs();
+        if n == 0 || n > MAX_INPUTS || self.exponents.is_empty() || self.exponents.len() % n != 0 {
+            return Err(Error::Monomial);
+        }
+        if self.terms() > MAX_FEATURES || self.exponents.iter().any(|&e| e > MAX_EXPONENT) {
+            return Err(Error::Monomial);
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn for_each_feature(&self, z: &[f32], mut f: impl FnMut(f32)) {
+        for term in self.exponents.chunks_exact(self.inputs().max(1)) {
+            let mut v = 1.0f32;
+            for (&x, &e) in z.iter().zip(term) {
+                for _ in 0..e {
+                    v *= x;
+                }
+            }
+            f(v);
+        }
+    }
+}
+
+impl<'a> Trees<'a> {
+    /// Builds a tree ensemble from its raw arrays (checked when the policy loads).
+    pub fn new(inputs: u8, trees_per_block: u16, roots: U32s<'a>, nodes: &'a [u8]) -> Self {
+        Trees {
+            inputs,
+            trees_per_block,
+            roots,
+            nodes,
+        }
+    }
+
+    /// Number of inputs.
+    pub fn inputs(&self) -> usize {
+        self.inputs as usize
+    }
+
+    /// Trees averaged for each block.
+    pub fn trees_per_block(&self) -> usize {
+        self.trees_per_block as usize
+    }
+
+    /// Index of each tree's first node, block after block.
+    pub fn roots(&self) -> U32s<'a> {
+        self.roots
+    }
+
+    /// Number of nodes in all trees.
+    pub fn node_count(&self) -> usize {
+        self.nodes.len() / TREE_NODE_BYTES
+    }
+
+    /// Node `i`, or a zero leaf past the end.
+    #[inline]
+    pub fn node(&self, i: usize) -> TreeNode {
+        let raw = i
+            .checked_mul(TREE_NODE_BYTES)
+            .and_then(|s| self.nodes.get(s..s.checked_add(TREE_NODE_BYTES)?));
+        match raw {
+            Some(&[f0, f1, _, _, v0, v1, v2, v3, r0, r1, r2, r3]) => TreeNode {
+                feature: u16::from_le_bytes([f0, f1]),
+                value: f32::from_le_bytes([v0, v1, v2, v3]),
+                right: u32::from_le_bytes([r0, r1, r2, r3]),
+            },
+            _ => TreeNode {
+                feature: LEAF,
+                value: 0.0,
+                right: 0,
+            },
+        }
+    }
+
+    /// End (exclusive) of the tree starting at `roots[t]`.
+    fn tree_end(&self, t: usize) -> usize {
+        if t + 1 < self.roots.len() {
+            self.roots.get(t + 1) as usize
+        } else {
+            self.node_count()
+        }
+    }
+
+    /// Checks the layout and returns the sum over all trees of their depths (the
+    /// number of nodes the deepest walk of each visits).
+    fn check(&self, blocks: usize) -> Result<u32, Error> {
+        let n = self.inputs();
+        if n == 0 || n > MAX_INPUTS || self.trees_per_block == 0 {
+            return Err(Error::TreeIndex);
+        }
+        if self.nodes.len() % TREE_NODE_BYTES != 0 || self.nodes.is_empty() {
+            return Err(Error::TreeIndex);
+        }
+        if self.roots.len() != blocks.saturating_mul(self.trees_per_block()) {
+            return Err(Error::TreeIndex);
+        }
+        if self.roots.get(0) != 0 {
+            return Err(Error::TreeIndex);
+        }
+        // Roots strictly increasing and inside the node array.
+        let mut prev = None;
+        for r in self.roots.iter() {
+            if prev.is_some_and(|p| r <= p) || r as usize >= self.node_count() {
+                return Err(Error::TreeIndex);
+            }
+            prev = Some(r);
+        }
+        let mut depth_sum = 0u32;
+        for t in 0..self.roots.len() {
+            let depth = self.check_tree(self.roots.get(t) as usize, self.tree_end(t))?;
+            depth_sum = depth_sum.saturating_add(depth);
+        }
+        Ok(depth_sum)
+    }
+
+    /// Walks one tree in pre-order, checking that each split's left subtree ends exactly
+    /// where its right child starts and that the last leaf is the tree's last node.
+    /// Returns the tree's depth in nodes.
+    fn check_tree(&self, start: usize, end: usize) -> Result<u32, Error> {
+        // Right children still to visit, with the depth they sit at.
+        let mut pending: heapless::Vec<(u32, u16), MAX_TREE_DEPTH> = heapless::Vec::new();
+        let mut pos = start;
+        let mut depth: u16 = 1;
+        let mut max_depth: u16 = 1;
+        loop {
+            if pos >= end {
+                return Err(Error::TreeIndex);
+            }
+            // Reserved bytes must be zero, so that every bit of a node means something.
+            let reserved = pos.saturating_mul(TREE_NODE_BYTES).saturating_add(2);
+            if self.nodes.get(reserved..reserved.saturating_add(2)) != Some(&[0, 0]) {
+                return Err(Error::TreeIndex);
+            }
+            let node = self.node(pos);
+            max_depth = max_depth.max(depth);
+            if node.feature == LEAF {
+                if node.right != 0 || !node.value.is_finite() {
+                    return Err(if node.value.is_finite() {
+                        Error::TreeIndex
+                    } else {
+                        Error::NonFinite
+                    });
+                }
+                match pending.pop() {
+                    None => {
+                        return if pos + 1 == end {
+                            Ok(max_depth as u32)
+                        } else {
+                            Err(Error::TreeIndex)
+                        }
+                    }
+                    Some((right, d)) => {
+                        if right as usize != pos + 1 {
+                            return Err(Error::TreeIndex);
+                        }
+                        pos = right as usize;
+                        depth = d;
+                    }
+                }
+            } else {
+                if node.feature as usize >= self.inputs() {
+                    return Err(Error::TreeIndex);
+                }
+                if !node.value.is_finite() {
+                    return Err(Error::NonFinite);
+                }
+                let right = node.right as usize;
+                if right <= pos + 1 || right >= end {
+                    return Err(Error::TreeIndex);
+                }
+                if depth as usize >= MAX_TREE_DEPTH {
+                    return Err(Error::TreeIndex);
+                }
+                pending
+                    .push((node.right, depth + 1))
+                    .map_err(|_| Error::TreeIndex)?;
+                pos += 1;
+                depth += 1;
+            }
+        }
+    }
+
+    /// The mean leaf value of block `block`'s trees at `z`.
+    #[inline]
+    fn value(&self, z: &[f32], block: usize) -> f32 {
+        let tpb = self.trees_per_block();
+        let mut sum = 0.0f32;
+        for t in block * tpb..(block + 1) * tpb {
+            let mut i = self.roots.get(t) as usize;
+            // Validation guarantees a leaf within MAX_TREE_DEPTH steps; the bound makes
+            // termination independent of that guarantee.
+            for _ in 0..MAX_TREE_DEPTH {
+                let node = self.node(i);
+                if node.feature == LEAF {
+                    sum += node.value;
+                    break;
+                }
+                let x = z.get(node.feature as usize).copied().unwrap_or(0.0);
+                i = if x < node.value {
+                    i + 1
+                } else {
+                    node.right as usize
+                };
+            }
+        }
+        sum / tpb.max(1) as f32
+    }
+}
+
+impl Basis<'_> {
+    /// Number of (normalised) inputs the basis reads.
+    pub fn inputs(&self) -> usize {
+        match self {
+            Basis::Rbf(r) => r.counts().len(),
+            Basis::Poly(p) => p.inputs(),
+            Basis::Trees(t) => t.inputs(),
+        }
+    }
+
+    /// Number of features of a linear basis; 0 for trees, which have no weights.
+    pub fn features(&self) -> usize {
+        match self {
+            Basis::Rbf(r) => r.centres() + usize::from(r.constant),
+            Basis::Poly(p) => p.terms(),
+            Basis::Trees(_) => 0,
+        }
+    }
+
+    /// The short name used in `inspect` and error messages.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Basis::Rbf(_) => "rbf",
+            Basis::Poly(_) => "poly",
+            Basis::Trees(_) => "trees",
+        }
+    }
+
+    /// Checks the basis for a controller with `blocks` value blocks; returns the sum of
+    /// tree depths (0 for linear bases), which bounds a query's cost.
+    pub(crate) fn check(&self, blocks: usize) -> Result<u32, Error> {
+        match self {
+            Basis::Rbf(r) => r.check().map(|_| 0),
+            Basis::Poly(p) => p.check().map(|_| 0),
+            Basis::Trees(t) => t.check(blocks),
+        }
+    }
+
+    /// Calls `f` with each feature of a linear basis at normalised input `z`, in order.
+    /// Does nothing for trees.
+    #[inline]
+    pub fn for_each_feature(&self, z: &[f32], kernel: MathKernel, f: impl FnMut(f32)) {
+        match self {
+            Basis::Rbf(r) => r.for_each_feature(z, kernel, f),
+            Basis::Poly(p) => p.for_each_feature(z, f),
+            Basis::Trees(_) => {}
+        }
+    }
+
+    /// Writes each block's value at `z` into `out` (one entry per block; `out.len()`
+    /// blocks are computed). Linear bases take weights block after block.
+    #[inline]
+    pub fn values(&self, z: &[f32], kernel: MathKernel, weights: F32s<'_>, out: &mut [f32]) {
+        match self {
+            Basis::Trees(t) => {
+                for (b, o) in out.iter_mut().enumerate() {
+                    *o = t.value(z, b);
+                }
+            }
+            _ => {
+                let nf = self.features();
+                out.iter_mut().for_each(|o| *o = 0.0);
+                let mut j = 0usize;
+                self.for_each_feature(z, kernel, |phi| {
+                    for (b, o) in out.iter_mut().enumerate() {
+                        *o += weights.get(b * nf + j) * phi;
+                    }
+                    j += 1;
+                });
+            }
+        }
+    }
+}

@@ -1,0 +1,962 @@
+//! The policy blob: a versioned, checksummed postcard encoding, read in place.
+//!
+//! Layout: the postcard encoding of [`Body`] (which starts with the 4-byte magic `BASP`
+//! and the format version), followed by the CRC-32 (ISO-HDLC, as zlib) of all preceding
+//! bytes, little-endian. Arrays of numbers are stored as raw little-endian bytes, so
+//! [`Policy::new_checked`] borrows them: weights stay in flash.
+//!
+//! [`Policy::new_checked`] validates every field, so that no accessor and no decision can
+//! later panic, read out of bounds or loop: a `Policy` is proof that the blob is sound.
+
+use serde::{Deserialize, Serialize};
+
+use crate::action::ActionSpace;
+use crate::basis::{Basis, MAX_INPUTS};
+use crate::controller::ControllerKind;
+use crate::le::F32s;
+use crate::math::MathKernel;
+use crate::seq::Bounded;
+use crate::{Error, MAX_ACTIONS, MAX_BLOCKS, MAX_DOMAIN_LEN, MAX_STATE};
+
+/// The first four bytes of every policy blob.
+pub const MAGIC: [u8; 4] = *b"BASP";
+/// The format version this runtime writes and reads.
+pub const FORMAT_VERSION: u16 = 1;
+
+const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+/// The CRC-32 used by the blob trailer.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    CRC.checksum(bytes)
+}
+
+/// Everything a blob holds, in encoding order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Body<'a> {
+    pub(crate) magic: [u8; 4],
+    pub(crate) version: u16,
+    #[serde(borrow)]
+    pub(crate) domain: &'a str,
+    pub(crate) state_dim: u8,
+    pub(crate) discount: f32,
+    pub(crate) kernel: MathKernel,
+    #[serde(borrow)]
+    pub(crate) actions: Bounded<ActionSpace<'a>, MAX_ACTIONS>,
+    /// `(offset, scale)` per basis input: the basis sees `(x - offset) / scale`.
+    #[serde(borrow)]
+    pub(crate) normalise: F32s<'a>,
+    #[serde(borrow)]
+    pub(crate) basis: Basis<'a>,
+    #[serde(borrow)]
+    pub(crate) controller: ControllerKind<'a>,
+    #[serde(borrow)]
+    pub(crate) weights: F32s<'a>,
+}
+
+/// A validated policy, borrowing its blob.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Policy<'a> {
+    body: Body<'a>,
+    inputs: usize,
+    blocks: usize,
+    tree_depths: u32,
+}
+
+impl<'a> Policy<'a> {
+    /// Decodes and validates a blob; on success nothing about the policy can fail later.
+    ///
+    /// ```
+    /// # use bas_runtime::{Error, Policy};
+    /// assert_eq!(Policy::new_checked(b"not a policy").unwrap_err(), Error::BadMagic);
+    /// ```
+    pub fn new_checked(bytes: &'a [u8]) -> Result<Self, Error> {
+        if bytes.get(..4) != Some(&MAGIC[..]) {
+            return Err(if MAGIC.starts_with(bytes) {
+                Error::Truncated
+            } else {
+                Error::BadMagic
+            });
+        }
+        // The version is read before the checksum so that a blob from a newer writer
+        // says so instead of "corrupted".
+        let (head, _) = postcard::take_from_bytes::<([u8; 4], u16)>(bytes)?;
+        if head.1 != FORMAT_VERSION {
+            return Err(Error::UnsupportedVersion);
+        }
+        let split = bytes.len().checked_sub(4).ok_or(Error::Truncated)?;
+        let (content, trailer) = bytes.split_at_checked(split).ok_or(Error::Truncated)?;
+        let stored = match trailer {
+            &[a, b, c, d] => u32::from_le_bytes([a, b, c, d]),
+            _ => return Err(Error::Truncated),
+        };
+        if crc32(content) != stored {
+            return Err(Error::Checksum);
+        }
+        let (body, rest) = postcard::take_from_bytes::<Body<'a>>(content)?;
+        if !rest.is_empty() {
+            return Err(Error::TrailingBytes);
+        }
+        Self::from_body(body)
+    }
+
+    pub(crate) fn from_body(body: Body<'a>) -> Result<Self, Error> {
+        if body.magic != MAGIC {
+            return Err(Error::BadMagic);
+        }
+        if body.version != FORMAT_VERSION {
+            return Err(Error::UnsupportedVersion);
+        }
+        if body.domain.is_empty() || body.domain.len() > MAX_DOMAIN_LEN {
+            return Err(Error::DomainName);
+        }
+        let state_dim = body.state_dim as usize;
+        if state_dim == 0 || state_dim > MAX_STATE {
+            return Err(Error::StateDim);
+        }
+        if !(body.discount >= 0.0 && body.discount <= 1.0) {
+            return Err(Error::Discount);
+        }
+        let actions = body.actions.as_slice();
+        if actions.is_empty() {
+            return Err(Error::ActionCount);
+        }
+        for a in actions {
+            a.check()?;
+        }
+        let blocks = body.controller.blocks(actions.len());
+        if blocks == 0 || blocks > MAX_BLOCKS {
+            return Err(Error::Capacity);
+        }
+        body.controller.check(actions)?;
+        let inputs = body.controller.inputs(state_dim, actions.len());
+        if inputs > MAX_INPUTS {
+            return Err(Error::Capacity);
+        }
+        if body.basis.inputs() != inputs {
+            return Err(Error::BasisShape);
+        }
+        let norm = F32s::new_checked(body.normalise.as_bytes()).map_err(|e| match e {
+            Error::NonFinite => Error::Normalisation,
+            e => e,
+        })?;
+        if norm.len() != 2 * inputs || (0..inputs).any(|i| norm.get(2 * i + 1) == 0.0) {
+            return Err(Error::Normalisation);
+        }
+        let tree_depths = body.basis.check(blocks)?;
+        let weights = F32s::new_checked(body.weights.as_bytes())?;
+        let expected = blocks
+            .checked_mul(body.basis.features())
+            .ok_or(Error::Capacity)?;
+        if weights.len() != expected {
+            return Err(Error::WeightCount);
+        }
+        Ok(Policy {
+            body,
+            inputs,
+            blocks,
+            tree_depths,
+        })
+    }
+
+    /// The plant this policy was trained for (`"pendulum"`, ...).
+    pub fn domain(&self) -> &'a str {
+        self.body.domain
+    }
+
+    /// Number of state variables `decide` expects.
+    pub fn state_dim(&self) -> usize {
+        self.body.state_dim as usize
+    }
+
+    /// The discount factor the policy was trained with.
+    pub fn discount(&self) -> f32 {
+        self.body.discount
+    }
+
+    /// The math kernel of the basis functions.
+    pub fn kernel(&self) -> MathKernel {
+        self.body.kernel
+    }
+
+    /// The action variables.
+    pub fn actions(&self) -> &[ActionSpace<'a>] {
+        self.body.actions.as_slice()
+    }
+
+    /// `(offset, scale)` of basis input `i`.
+    pub fn normalisation(&self, i: usize) -> (f32, f32) {
+        (
+            self.body.normalise.get(2 * i),
+            self.body.normalise.get(2 * i + 1),
+        )
+    }
+
+    /// The approximation architecture.
+    pub fn basis(&self) -> &Basis<'a> {
+        &self.body.basis
+    }
+
+    /// The controller kind and its parameters.
+    pub fn controller(&self) -> &ControllerKind<'a> {
+        &self.body.controller
+    }
+
+    /// All weights, block after block (empty for tree ensembles).
+    pub fn weights(&self) -> F32s<'a> {
+        self.body.weights
+    }
+
+    /// Number of basis inputs: the state, plus the actions for controllers that search
+    /// over them.
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    /// Number of value blocks (decision choices).
+    pub fn blocks(&self) -> usize {
+        self.blocks
+    }
+
+    /// Sum over all trees of their depth in nodes (0 for linear bases).
+    pub fn tree_depths(&self) -> u32 {
+        self.tree_depths
+    }
+
+    /// The action a caller should apply when it cannot get a decision (bad state, zero
+    /// budget): the centre of every range, where the binary search starts.
+    pub fn safe_action(&self) -> crate::Action {
+        let mut a = crate::Action::default();
+        for s in self.actions() {
+            let _ = a.push(s.value_at(s.centre()));
+        }
+        a
+    }
+
+    /// Writes the normalised values of raw inputs `x` (state first, then actions if the
+    /// controller uses them) into `z`, for as many inputs as both hold.
+    #[inline]
+    pub fn normalise(&self, x: &[f32], z: &mut [f32]) {
+        self.normalise_from(0, x, z);
+    }
+
+    /// Like [`normalise`](Self::normalise) for inputs starting at index `first`.
+    #[inline]
+    pub fn normalise_from(&self, first: usize, x: &[f32], z: &mut [f32]) {
+        for (i, (zi, &xi)) in z.iter_mut().zip(x).enumerate() {
+            let (o, s) = self.normalisation(first + i);
+            *zi = (xi - o) / s;
+        }
+    }
+
+    /// Each block's value at normalised input `z`, written into `out` (`blocks()` of
+    /// them at most).
+    #[inline]
+    pub fn block_values(&self, z: &[f32], out: &mut [f32]) {
+        let n = out.len().min(self.blocks);
+        let out = out.get_mut(..n).unwrap_or(&mut []);
+        self.body
+            .basis
+            .values(z, self.body.kernel, self.body.weights, out);
+    }
+
+    /// The allowed block with the largest value at `z` (ties go to the lowest index) and
+    /// that value. This is the greedy rule the runtime acts by and the trainer improves
+    /// policies by.
+    #[inline]
+    pub fn greedy(&self, z: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
+        let mut values = [0f32; MAX_BLOCKS];
+        self.block_values(z, &mut values);
+        let mut best = (0usize, f32::NEG_INFINITY);
+        let mut found = false;
+        for (b, &v) in values.iter().enumerate().take(self.blocks) {
+            if allowed(b) && (!found || v > best.1) {
+                best = (b, v);
+                found = true;
+            }
+        }
+        best
+    }
+}
+
+#[cfg(any(test, feature = "alloc"))]
+pub use writer::*;
+
+#[cfg(any(test, feature = "alloc"))]
+mod writer {
+    //! Building blobs (host side). Kept in the runtime crate so that the trainer and the
+    //! runtime cannot disagree on the format.
+
+    use alloc::string::String;
+    use alloc::vec::Vec;
+
+    use serde::{Deserialize, Serialize};
+
+    use super::*;
+    use crate::action::Skew;
+    use crate::basis::{Poly, Rbf, RbfKernel, TreeNode, Trees, LEAF, TREE_NODE_BYTES};
+    use crate::le::{f32_bytes, u32_bytes, U32s};
+
+    /// How an action variable's grid is skewed (owned form of [`Skew`]).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(rename_all = "kebab-case", tag = "kind")]
+    pub enum SkewSpec {
+        /// Evenly spaced.
+        Linear,
+        /// Symmetric power law with this exponent.
+        Power {
+            /// The exponent `p`.
+            exponent: f32,
+        },
+        /// Piecewise-linear table of action values from `lo` to `hi`.
+        Table {
+            /// The knots.
+            knots: Vec<f32>,
+        },
+    }
+
+    /// One action variable (owned form of [`ActionSpace`]).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct ActionSpec {
+        /// Lower end.
+        pub lo: f32,
+        /// Upper end.
+        pub hi: f32,
+        /// Resolution in bits.
+        pub bits: u8,
+        /// The skew.
+        pub skew: SkewSpec,
+    }
+
+    /// The basis (owned form of [`Basis`]).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(rename_all = "kebab-case", tag = "kind")]
+    pub enum BasisSpec {
+        /// RBF grid: per-input level lists, last input fastest.
+        Rbf {
+            /// Whether a constant feature leads.
+            constant: bool,
+            /// The radial function.
+            kernel: RbfKernel,
+            /// The width.
+            sigma: f32,
+            /// Grid levels of each input.
+            levels: Vec<Vec<f32>>,
+        },
+        /// Polynomial: one exponent row per term.
+        Poly {
+            /// Number of inputs.
+            inputs: u8,
+            /// Exponents, one row of `inputs` per term.
+            terms: Vec<Vec<u8>>,
+        },
+        /// Tree ensemble.
+        Trees {
+            /// Number of inputs.
+            inputs: u8,
+            /// Trees averaged per block.
+            trees_per_block: u16,
+            /// First node of each tree, block after block.
+            roots: Vec<u32>,
+            /// All nodes in pre-order.
+            nodes: Vec<TreeNodeSpec>,
+        },
+    }
+
+    /// One tree node (owned form of [`TreeNode`]).
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct TreeNodeSpec {
+        /// Split input, or `None` for a leaf.
+        pub feature: Option<u16>,
+        /// Threshold of a split (go left when `x < value`), value of a leaf.
+        pub value: f32,
+        /// Absolute index of a split's right child.
+        pub right: u32,
+    }
+
+    /// The controller (owned form of [`ControllerKind`]).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(rename_all = "kebab-case", tag = "kind")]
+    pub enum ControllerSpec {
+        /// Binary Action Search (Algorithm 2).
+        Bas,
+        /// Greedy over fixed actions, one row of action values per action.
+        Discrete {
+            /// The actions.
+            actions: Vec<Vec<f32>>,
+        },
+        /// Greedy over `per_dim^n` evenly spaced actions of one combined approximator.
+        Exhaustive {
+            /// Actions per variable.
+            per_dim: u16,
+        },
+        /// Adaptive Action Modification (Algorithm 1).
+        Aam {
+            /// Step-size factor `K > 1`.
+            factor: f32,
+            /// First step, in grid steps.
+            initial_step: f32,
+            /// Smallest step.
+            min_step: f32,
+            /// Largest step.
+            max_step: f32,
+        },
+    }
+
+    /// Everything a blob holds, owned: what the trainer builds and `inspect` shows.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct PolicySpec {
+        /// Plant name.
+        pub domain: String,
+        /// Number of state variables.
+        pub state_dim: u8,
+        /// Discount factor.
+        pub discount: f32,
+        /// Math kernel.
+        pub kernel: MathKernel,
+        /// Action variables.
+        pub actions: Vec<ActionSpec>,
+        /// `(offset, scale)` per basis input.
+        pub normalise: Vec<(f32, f32)>,
+        /// Basis.
+        pub basis: BasisSpec,
+        /// Controller.
+        pub controller: ControllerSpec,
+        /// Weights, block after block (empty for trees).
+        pub weights: Vec<f32>,
+    }
+
+    /// Byte buffers a [`Body`] borrows while it is encoded.
+    pub(super) struct Buffers {
+        skews: Vec<Vec<u8>>,
+        normalise: Vec<u8>,
+        levels: Vec<u8>,
+        exponents: Vec<u8>,
+        roots: Vec<u8>,
+        nodes: Vec<u8>,
+        discrete: Vec<u8>,
+        weights: Vec<u8>,
+    }
+
+    impl PolicySpec {
+        /// Encodes the policy as a blob, refusing anything `Policy::new_checked` would
+        /// reject (NaN weights, inconsistent shapes, ...).
+        pub fn to_blob(&self) -> Result<Vec<u8>, Error> {
+            let bufs = self.buffers()?;
+            let body = self.body(&bufs)?;
+            Policy::from_body(body.clone())?;
+            let mut out = postcard::to_allocvec(&body)?;
+            let crc = crc32(&out);
+            out.extend_from_slice(&crc.to_le_bytes());
+            Ok(out)
+        }
+
+        /// Encodes the policy into `buf`, returning the blob's length.
+        pub fn write_into(&self, buf: &mut [u8]) -> Result<usize, Error> {
+            let blob = self.to_blob()?;
+            let dst = buf.get_mut(..blob.len()).ok_or(Error::BufferTooSmall)?;
+            dst.copy_from_slice(&blob);
+            Ok(blob.len())
+        }
+
+        pub(super) fn buffers(&self) -> Result<Buffers, Error> {
+            let skews = self
+                .actions
+                .iter()
+                .map(|a| match &a.skew {
+                    SkewSpec::Table { knots } => f32_bytes(knots),
+                    _ => Vec::new(),
+                })
+                .collect();
+            let norm: Vec<f32> = self.normalise.iter().flat_map(|&(o, s)| [o, s]).collect();
+            let (mut levels, mut exponents, mut roots, mut nodes) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            match &self.basis {
+                BasisSpec::Rbf { levels: l, .. } => {
+                    levels = f32_bytes(&l.iter().flatten().copied().collect::<Vec<_>>());
+                }
+                BasisSpec::Poly { inputs, terms } => {
+                    for t in terms {
+                        if t.len() != *inputs as usize {
+                            return Err(Error::Monomial);
+                        }
+                        exponents.extend_from_slice(t);
+                    }
+                }
+                BasisSpec::Trees {
+                    roots: r, nodes: n, ..
+                } => {
+                    roots = u32_bytes(r);
+                    nodes.reserve(n.len() * TREE_NODE_BYTES);
+                    for node in n {
+                        nodes.extend_from_slice(&node.feature.unwrap_or(LEAF).to_le_bytes());
+                        nodes.extend_from_slice(&[0, 0]);
+                        nodes.extend_from_slice(&node.value.to_le_bytes());
+                        let right = if node.feature.is_some() {
+                            node.right
+                        } else {
+                            0
+                        };
+                        nodes.extend_from_slice(&right.to_le_bytes());
+                    }
+                }
+            }
+            let discrete = match &self.controller {
+                ControllerSpec::Discrete { actions } => {
+                    let n = self.actions.len();
+                    if actions.iter().any(|a| a.len() != n) {
+                        return Err(Error::Controller);
+                    }
+                    f32_bytes(&actions.iter().flatten().copied().collect::<Vec<_>>())
+                }
+                _ => Vec::new(),
+            };
+            Ok(Buffers {
+                skews,
+                normalise: f32_bytes(&norm),
+                levels,
+                exponents,
+                roots,
+                nodes,
+                discrete,
+                weights: f32_bytes(&self.weights),
+            })
+        }
+
+        pub(super) fn body<'b>(&'b self, b: &'b Buffers) -> Result<Body<'b>, Error> {
+            let mut actions = heapless::Vec::new();
+            for (a, skew) in self.actions.iter().zip(&b.skews) {
+                let skew = match &a.skew {
+                    SkewSpec::Linear => Skew::Linear,
+                    SkewSpec::Power { exponent } => Skew::Power(*exponent),
+                    SkewSpec::Table { .. } => {
+                        Skew::Table(F32s::new_checked(skew).map_err(|_| Error::Skew)?)
+                    }
+                };
+                actions
+                    .push(ActionSpace::new(a.lo, a.hi, a.bits, skew)?)
+                    .map_err(|_| Error::ActionCount)?;
+            }
+            let basis = match &self.basis {
+                BasisSpec::Rbf {
+                    constant,
+                    kernel,
+                    sigma,
+                    levels,
+                } => {
+                    let counts: Vec<u8> = levels
+                        .iter()
+                        .map(|l| u8::try_from(l.len()).map_err(|_| Error::RbfGrid))
+                        .collect::<Result<_, _>>()?;
+                    Basis::Rbf(Rbf::new(
+                        *constant,
+                        *kernel,
+                        *sigma,
+                        &counts,
+                        F32s::new_checked(&b.levels)?,
+                    )?)
+                }
+                BasisSpec::Poly { inputs, .. } => Basis::Poly(Poly::new(*inputs, &b.exponents)),
+                BasisSpec::Trees {
+                    inputs,
+                    trees_per_block,
+                    ..
+                } => Basis::Trees(Trees::new(
+                    *inputs,
+                    *trees_per_block,
+                    U32s::new_checked(&b.roots)?,
+                    &b.nodes,
+                )),
+            };
+            let controller = match &self.controller {
+                ControllerSpec::Bas => ControllerKind::Bas,
+                ControllerSpec::Discrete { .. } => ControllerKind::Discrete {
+                    actions: F32s::new_checked(&b.discrete)?,
+                },
+                ControllerSpec::Exhaustive { per_dim } => {
+                    ControllerKind::Exhaustive { per_dim: *per_dim }
+                }
+                &ControllerSpec::Aam {
+                    factor,
+                    initial_step,
+                    min_step,
+                    max_step,
+                } => ControllerKind::Aam {
+                    factor,
+                    initial_step,
+                    min_step,
+                    max_step,
+                },
+            };
+            let state_dim = self.state_dim;
+            Ok(Body {
+                magic: MAGIC,
+                version: FORMAT_VERSION,
+                domain: &self.domain,
+                state_dim,
+                discount: self.discount,
+                kernel: self.kernel,
+                actions: Bounded(actions),
+                normalise: F32s::new_checked(&b.normalise).map_err(|_| Error::Normalisation)?,
+                basis,
+                controller,
+                weights: F32s::new_checked(&b.weights)?,
+            })
+        }
+    }
+
+    impl Policy<'_> {
+        /// The owned description of this policy: what `inspect` prints, and what the
+        /// trainer edits to write a new blob.
+        pub fn to_spec(&self) -> PolicySpec {
+            let actions = self
+                .actions()
+                .iter()
+                .map(|a| ActionSpec {
+                    lo: a.lo(),
+                    hi: a.hi(),
+                    bits: a.bits(),
+                    skew: match a.skew() {
+                        Skew::Linear => SkewSpec::Linear,
+                        Skew::Power(p) => SkewSpec::Power { exponent: p },
+                        Skew::Table(t) => SkewSpec::Table {
+                            knots: t.iter().collect(),
+                        },
+                    },
+                })
+                .collect();
+            let basis = match self.basis() {
+                Basis::Rbf(r) => {
+                    let mut levels = Vec::new();
+                    let mut start = 0;
+                    for &c in r.counts() {
+                        levels.push(r.levels().sub(start, c as usize).iter().collect());
+                        start += c as usize;
+                    }
+                    BasisSpec::Rbf {
+                        constant: r.constant(),
+                        kernel: r.kernel(),
+                        sigma: r.sigma(),
+                        levels,
+                    }
+                }
+                Basis::Poly(p) => BasisSpec::Poly {
+                    inputs: p.inputs() as u8,
+                    terms: p
+                        .exponents()
+                        .chunks_exact(p.inputs().max(1))
+                        .map(|t| t.to_vec())
+                        .collect(),
+                },
+                Basis::Trees(t) => BasisSpec::Trees {
+                    inputs: t.inputs() as u8,
+                    trees_per_block: t.trees_per_block() as u16,
+                    roots: t.roots().iter().collect(),
+                    nodes: (0..t.node_count())
+                        .map(|i| {
+                            let TreeNode {
+                                feature,
+                                value,
+                                right,
+                            } = t.node(i);
+                            TreeNodeSpec {
+                                feature: (feature != LEAF).then_some(feature),
+                                value,
+                                right,
+                            }
+                        })
+                        .collect(),
+                },
+            };
+            let controller = match *self.controller() {
+                ControllerKind::Bas => ControllerSpec::Bas,
+                ControllerKind::Discrete { actions } => ControllerSpec::Discrete {
+                    actions: actions
+                        .iter()
+                        .collect::<Vec<_>>()
+                        .chunks_exact(self.actions().len().max(1))
+                        .map(|c| c.to_vec())
+                        .collect(),
+                },
+                ControllerKind::Exhaustive { per_dim } => ControllerSpec::Exhaustive { per_dim },
+                ControllerKind::Aam {
+                    factor,
+                    initial_step,
+                    min_step,
+                    max_step,
+                } => ControllerSpec::Aam {
+                    factor,
+                    initial_step,
+                    min_step,
+                    max_step,
+                },
+            };
+            PolicySpec {
+                domain: self.domain().into(),
+                state_dim: self.state_dim() as u8,
+                discount: self.discount(),
+                kernel: self.kernel(),
+                actions,
+                normalise: (0..self.inputs()).map(|i| self.normalisation(i)).collect(),
+                basis,
+                controller,
+                weights: self.weights().iter().collect(),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::unwrap_used, clippy::panic)]
+mod test {
+    use super::*;
+    use crate::testkit;
+    extern crate std;
+    use std::vec::Vec;
+
+    /// Encodes without validating, so tests can build blobs that loading must reject.
+    fn encode_unchecked(spec: &PolicySpec, tweak: impl FnOnce(&mut Body<'_>)) -> Vec<u8> {
+        let bufs = spec.buffers().unwrap();
+        let mut body = spec.body(&bufs).unwrap();
+        tweak(&mut body);
+        let mut out = postcard::to_allocvec(&body).unwrap();
+        let crc = crc32(&out);
+        out.extend_from_slice(&crc.to_le_bytes());
+        out
+    }
+
+    #[test]
+    fn every_kind_round_trips() {
+        for spec in testkit::all() {
+            let blob = spec.to_blob().unwrap();
+            let policy = Policy::new_checked(&blob).unwrap();
+            assert_eq!(policy.to_spec(), spec);
+            assert_eq!(policy.to_spec().to_blob().unwrap(), blob);
+        }
+    }
+
+    #[test]
+    fn committed_example_blob_still_loads_and_matches() {
+        // The blob the doc examples include is the writer's output: if the format
+        // changes, this fails until FORMAT_VERSION and the file are updated together.
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/example.bas");
+        let fresh = crate::example_blob();
+        if std::env::var_os("BAS_BLESS").is_some() {
+            std::fs::write(path, &fresh).unwrap();
+        }
+        let committed = std::fs::read(path).unwrap();
+        assert_eq!(committed, fresh);
+        Policy::new_checked(&committed).unwrap();
+    }
+
+    #[test]
+    fn every_single_bit_flip_is_rejected() {
+        for spec in testkit::all() {
+            let blob = spec.to_blob().unwrap();
+            for i in 0..blob.len() * 8 {
+                let mut b = blob.clone();
+                b[i / 8] ^= 1 << (i % 8);
+                assert!(
+                    Policy::new_checked(&b).is_err(),
+                    "{} flip of bit {i} accepted",
+                    spec.domain
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn every_truncation_is_rejected() {
+        for spec in testkit::all() {
+            let blob = spec.to_blob().unwrap();
+            for n in 0..blob.len() {
+                assert!(Policy::new_checked(&blob[..n]).is_err(), "prefix {n}");
+            }
+            let mut longer = blob.clone();
+            longer.push(0);
+            assert!(Policy::new_checked(&longer).is_err());
+        }
+    }
+
+    #[test]
+    fn header_errors() {
+        let blob = testkit::pendulum_bas(8, MathKernel::Exact)
+            .to_blob()
+            .unwrap();
+        assert_eq!(Policy::new_checked(b"").unwrap_err(), Error::Truncated);
+        assert_eq!(Policy::new_checked(b"BAS").unwrap_err(), Error::Truncated);
+        assert_eq!(
+            Policy::new_checked(b"XASP\x01").unwrap_err(),
+            Error::BadMagic
+        );
+        let mut v2 = blob.clone();
+        v2[4] = 2;
+        assert_eq!(
+            Policy::new_checked(&v2).unwrap_err(),
+            Error::UnsupportedVersion
+        );
+        let mut bad = blob.clone();
+        let last = bad.len() - 1;
+        bad[last] ^= 0x80;
+        assert_eq!(Policy::new_checked(&bad).unwrap_err(), Error::Checksum);
+        // Valid checksum over bytes that are not a body.
+        let mut junk = Vec::from(&blob[..6]);
+        junk.extend_from_slice(&[0xff; 3]);
+        let crc = crc32(&junk);
+        junk.extend_from_slice(&crc.to_le_bytes());
+        assert!(matches!(
+            Policy::new_checked(&junk).unwrap_err(),
+            Error::Malformed | Error::Truncated
+        ));
+        // Valid body, then an extra byte under the checksum.
+        let mut trailing = Vec::from(&blob[..blob.len() - 4]);
+        trailing.push(0);
+        let crc = crc32(&trailing);
+        trailing.extend_from_slice(&crc.to_le_bytes());
+        assert_eq!(
+            Policy::new_checked(&trailing).unwrap_err(),
+            Error::TrailingBytes
+        );
+    }
+
+    #[test]
+    fn field_errors() {
+        use crate::testkit::*;
+        let pend = pendulum_bas(8, MathKernel::Exact);
+        let check = |spec: &PolicySpec, tweak: &dyn Fn(&mut PolicySpec), want: Error| {
+            let mut s = spec.clone();
+            tweak(&mut s);
+            assert_eq!(s.to_blob().unwrap_err(), want, "writer");
+            // And the loader, for the cases the writer can express.
+            let bufs = s.buffers();
+            if let Ok(bufs) = bufs {
+                if let Ok(body) = s.body(&bufs) {
+                    let blob = encode_unchecked(&s, |_| {});
+                    let _ = body;
+                    assert_eq!(Policy::new_checked(&blob).unwrap_err(), want, "loader");
+                }
+            }
+        };
+        check(&pend, &|s| s.domain.clear(), Error::DomainName);
+        check(&pend, &|s| s.domain = "x".repeat(33), Error::DomainName);
+        check(&pend, &|s| s.state_dim = 0, Error::StateDim);
+        check(&pend, &|s| s.state_dim = 13, Error::StateDim);
+        check(&pend, &|s| s.discount = 1.5, Error::Discount);
+        check(&pend, &|s| s.discount = f32::NAN, Error::Discount);
+        check(&pend, &|s| s.actions.clear(), Error::ActionCount);
+        check(&pend, &|s| s.actions[0].hi = -60.0, Error::ActionRange);
+        check(&pend, &|s| s.actions[0].bits = 0, Error::Bits);
+        check(
+            &pend,
+            &|s| s.actions[0].skew = SkewSpec::Power { exponent: -1.0 },
+            Error::Skew,
+        );
+        check(&pend, &|s| s.normalise[1].1 = 0.0, Error::Normalisation);
+        check(
+            &pend,
+            &|s| s.normalise[1].0 = f32::INFINITY,
+            Error::Normalisation,
+        );
+        check(
+            &pend,
+            &|s| {
+                s.normalise.pop();
+            },
+            Error::Normalisation,
+        );
+        check(&pend, &|s| s.state_dim = 3, Error::BasisShape);
+        check(
+            &pend,
+            &|s| {
+                if let BasisSpec::Rbf { sigma, .. } = &mut s.basis {
+                    *sigma = 0.0;
+                }
+            },
+            Error::RbfGrid,
+        );
+        check(
+            &pend,
+            &|s| {
+                s.weights.pop();
+            },
+            Error::WeightCount,
+        );
+        check(&pend, &|s| s.weights[3] = f32::NAN, Error::NonFinite);
+        let poly = tracking_bas(&[4]);
+        check(
+            &poly,
+            &|s| {
+                if let BasisSpec::Poly { terms, .. } = &mut s.basis {
+                    terms[0][0] = 9;
+                }
+            },
+            Error::Monomial,
+        );
+        let trees = tracking_trees();
+        check(
+            &trees,
+            &|s| {
+                if let BasisSpec::Trees { nodes, .. } = &mut s.basis {
+                    nodes[0].right = 1;
+                }
+            },
+            Error::TreeIndex,
+        );
+        check(
+            &trees,
+            &|s| {
+                if let BasisSpec::Trees { nodes, .. } = &mut s.basis {
+                    nodes[0].feature = Some(2);
+                }
+            },
+            Error::TreeIndex,
+        );
+        check(
+            &trees,
+            &|s| {
+                if let BasisSpec::Trees { nodes, .. } = &mut s.basis {
+                    nodes[1].value = f32::INFINITY;
+                }
+            },
+            Error::NonFinite,
+        );
+        check(
+            &sign_aam(),
+            &|s| {
+                if let ControllerSpec::Aam { factor, .. } = &mut s.controller {
+                    *factor = 1.0;
+                }
+            },
+            Error::Controller,
+        );
+        check(
+            &sign_discrete(),
+            &|s| {
+                s.controller = ControllerSpec::Discrete {
+                    actions: std::vec![std::vec![2.0]],
+                }
+            },
+            Error::Controller,
+        );
+        check(
+            &tracking_exhaustive(3),
+            &|s| s.controller = ControllerSpec::Exhaustive { per_dim: 1 },
+            Error::Controller,
+        );
+        // 64 blocks is the most: a discrete controller with 65 actions does not fit.
+        check(
+            &sign_discrete(),
+            &|s| {
+                s.controller = ControllerSpec::Discrete {
+                    actions: (0..65).map(|_| std::vec![0.0]).collect(),
+                };
+                s.weights = std::vec![0.0; 130];
+            },
+            Error::Capacity,
+        );
+        let mut small = [0u8; 8];
+        assert_eq!(
+            pend.write_into(&mut small).unwrap_err(),
+            Error::BufferTooSmall
+        );
+    }
+}

@@ -1,0 +1,797 @@
+//! Controllers: how a policy turns a state into an action, under a cycle budget.
+//!
+//! [`ControllerKind`] is what a blob stores; [`Controller`] is a loaded policy plus the
+//! little state a controller keeps between calls (only AAM has any), and its
+//! [`decide`](Controller::decide) is the one entry point firmware calls each period.
+
+use serde::{Deserialize, Serialize};
+
+use crate::action::ActionSpace;
+use crate::basis::{Basis, MAX_INPUTS};
+use crate::budget::{CostModel, CycleCounter};
+use crate::le::F32s;
+use crate::math::MathKernel;
+use crate::search::Search;
+use crate::{Error, Policy, MAX_ACTIONS};
+
+/// Most candidate actions an exhaustive controller may scan.
+pub const MAX_EXHAUSTIVE: u32 = 1 << 20;
+
+/// The kind of controller a blob holds, with its parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ControllerKind<'a> {
+    /// Binary Action Search, Algorithm 2: `2^n` blocks over state and action inputs.
+    Bas,
+    /// `m` fixed actions (`m x n` values), one block each, over state-only inputs.
+    Discrete {
+        /// The actions, row after row.
+        #[serde(borrow)]
+        actions: F32s<'a>,
+    },
+    /// One combined state-action block, greedy over `per_dim^n` evenly spaced actions
+    /// (through each variable's skew).
+    Exhaustive {
+        /// Actions per variable, at least 2 (both ends included).
+        per_dim: u16,
+    },
+    /// Adaptive Action Modification, Algorithm 1: one query per call from the previous
+    /// action; the step, in grid steps of the variable's resolution, is multiplied by
+    /// `factor` when the decision repeats and divided by it when it flips, within
+    /// `[min_step, max_step]`.
+    Aam {
+        /// The factor `K > 1`.
+        factor: f32,
+        /// Step of the first call after a reset.
+        initial_step: f32,
+        /// Smallest step.
+        min_step: f32,
+        /// Largest step.
+        max_step: f32,
+    },
+}
+
+impl ControllerKind<'_> {
+    /// Name as used on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControllerKind::Bas => "bas",
+            ControllerKind::Discrete { .. } => "discrete",
+            ControllerKind::Exhaustive { .. } => "exhaustive",
+            ControllerKind::Aam { .. } => "aam",
+        }
+    }
+
+    /// Number of value blocks for `n` action variables.
+    pub fn blocks(&self, n: usize) -> usize {
+        match self {
+            ControllerKind::Bas | ControllerKind::Aam { .. } => 1usize << n.min(MAX_ACTIONS),
+            ControllerKind::Discrete { actions } => actions.len() / n.max(1),
+            ControllerKind::Exhaustive { .. } => 1,
+        }
+    }
+
+    /// Number of basis inputs for a state of `state_dim` and `n` action variables.
+    pub fn inputs(&self, state_dim: usize, n: usize) -> usize {
+        match self {
+            ControllerKind::Discrete { .. } => state_dim,
+            _ => state_dim + n,
+        }
+    }
+
+    /// Candidate actions an exhaustive controller scans.
+    fn candidates(per_dim: u16, n: usize) -> u32 {
+        (0..n).fold(1u32, |p, _| p.saturating_mul(per_dim as u32))
+    }
+
+    pub(crate) fn check(&self, spaces: &[ActionSpace<'_>]) -> Result<(), Error> {
+        let n = spaces.len();
+        match *self {
+            ControllerKind::Bas => Ok(()),
+            ControllerKind::Discrete { actions } => {
+                let actions = F32s::new_checked(actions.as_bytes())?;
+                if actions.is_empty() || actions.len() % n != 0 {
+                    return Err(Error::Controller);
+                }
+                for (i, a) in actions.iter().enumerate() {
+                    let s = spaces.get(i % n).ok_or(Error::Controller)?;
+                    if !(a >= s.lo() && a <= s.hi()) {
+                        return Err(Error::Controller);
+                    }
+                }
+                Ok(())
+            }
+            ControllerKind::Exhaustive { per_dim } => {
+                if per_dim < 2 || Self::candidates(per_dim, n) > MAX_EXHAUSTIVE {
+                    Err(Error::Controller)
+                } else {
+                    Ok(())
+                }
+            }
+            ControllerKind::Aam {
+                factor,
+                initial_step,
+                min_step,
+                max_step,
+            } => {
+                let finite = [factor, initial_step, min_step, max_step]
+                    .iter()
+                    .all(|v| v.is_finite());
+                if finite
+                    && factor > 1.0
+                    && min_step > 0.0
+                    && min_step <= initial_step
+                    && initial_step <= max_step
+                {
+                    Ok(())
+                } else {
+                    Err(Error::Controller)
+                }
+            }
+        }
+    }
+}
+
+/// An action: one value per action variable.
+pub type Action = heapless::Vec<f32, MAX_ACTIONS>;
+
+/// The result of one decision.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    /// The action, inside every variable's range.
+    pub action: Action,
+    /// Resolution reached, in bits per action variable: binary decisions made by BAS; 1
+    /// for an AAM step; `ceil(log2(candidates))` for a complete discrete or exhaustive
+    /// scan; 0 when nothing was decided.
+    pub bits: u8,
+    /// Policy queries made (feature evaluations).
+    pub queries: u32,
+    /// Whether the budget stopped the decision before it was complete.
+    pub truncated: bool,
+}
+
+/// The state AAM keeps between calls.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct AamState {
+    /// Grid position in `[0, 1]` per variable.
+    pos: [f32; MAX_ACTIONS],
+    /// Step in grid steps per variable.
+    step: [f32; MAX_ACTIONS],
+    /// Previous decision per variable: +1, -1, or 0 before the first.
+    prev: [i8; MAX_ACTIONS],
+}
+
+impl AamState {
+    fn reset(initial_step: f32) -> Self {
+        AamState {
+            pos: [0.5; MAX_ACTIONS],
+            step: [initial_step; MAX_ACTIONS],
+            prev: [0; MAX_ACTIONS],
+        }
+    }
+}
+
+/// A loaded policy ready to decide, with its cost model and between-call state.
+#[derive(Clone, Debug)]
+pub struct Controller<'a> {
+    policy: Policy<'a>,
+    model: CostModel,
+    query_cost: u32,
+    decide_cost: u32,
+    aam: AamState,
+}
+
+impl<'a> Controller<'a> {
+    /// A controller with the default ([Cortex-M4F](CostModel::CORTEX_M4F)) cost model.
+    pub fn new(policy: Policy<'a>) -> Self {
+        Self::with_cost_model(policy, CostModel::default())
+    }
+
+    /// A controller whose budget checks use `model`.
+    pub fn with_cost_model(policy: Policy<'a>, model: CostModel) -> Self {
+        let query_cost = query_cost(&policy, &model);
+        let decide_cost = model
+            .decide
+            .saturating_add(model.per_input.saturating_mul(policy.state_dim() as u32));
+        let initial = match policy.controller() {
+            ControllerKind::Aam { initial_step, .. } => *initial_step,
+            _ => 1.0,
+        };
+        Controller {
+            policy,
+            model,
+            query_cost,
+            decide_cost,
+            aam: AamState::reset(initial),
+        }
+    }
+
+    /// The policy.
+    pub fn policy(&self) -> &Policy<'a> {
+        &self.policy
+    }
+
+    /// The cost model.
+    pub fn cost_model(&self) -> &CostModel {
+        &self.model
+    }
+
+    /// Modelled cycles of one query.
+    pub fn query_cycles(&self) -> u32 {
+        self.query_cost
+    }
+
+    /// Modelled cycles of a decision's fixed part (state checks and normalisation).
+    pub fn decide_cycles(&self) -> u32 {
+        self.decide_cost
+    }
+
+    /// The budget that allows exactly `queries` queries under the cost model.
+    pub fn budget_for(&self, queries: u32) -> u32 {
+        self.decide_cost
+            .saturating_add(self.query_cost.saturating_mul(queries))
+    }
+
+    /// Forgets between-call state (AAM's previous action and step), as at the start of
+    /// an episode.
+    pub fn reset(&mut self) {
+        if let ControllerKind::Aam { initial_step, .. } = *self.policy.controller() {
+            self.aam = AamState::reset(initial_step);
+        }
+    }
+
+    /// Decides the action for `state` within `budget` cycles read from `counter`.
+    ///
+    /// Never starts a query that the cost bound says would overrun the budget; with too
+    /// small a budget for all of them it returns the best action found so far (for BAS,
+    /// the current search point: a valid action at a coarser resolution), and a zero
+    /// budget gives [`Policy::safe_action`]. A state of the wrong length or with a
+    /// non-finite value is an error; the caller can then actuate `safe_action()`.
+    ///
+    /// ```
+    /// # use bas_runtime::*;
+    /// # let blob = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/example.bas"));
+    /// let policy = Policy::new_checked(blob)?;
+    /// let mut ctl = Controller::new(policy);
+    /// let mut clock = SimCounter::new();
+    /// let d = ctl.decide(&[0.1, 0.0], UNLIMITED, &mut clock)?;
+    /// assert_eq!(d.bits, 8);
+    /// let coarse = ctl.decide(&[0.1, 0.0], ctl.budget_for(3), &mut clock)?;
+    /// assert_eq!((coarse.bits, coarse.truncated), (3, true));
+    /// # Ok::<(), bas_runtime::Error>(())
+    /// ```
+    pub fn decide<C: CycleCounter + ?Sized>(
+        &mut self,
+        state: &[f32],
+        budget: u32,
+        counter: &mut C,
+    ) -> Result<Decision, Error> {
+        let start = counter.now();
+        let sd = self.policy.state_dim();
+        if state.len() != sd {
+            return Err(Error::StateLength);
+        }
+        if !state.iter().all(|x| x.is_finite()) {
+            return Err(Error::NonFiniteState);
+        }
+        let mut z = [0f32; MAX_INPUTS];
+        self.policy.normalise(state, &mut z);
+        counter.charge(self.decide_cost);
+        let mut clock = Clock {
+            start,
+            budget,
+            bound: self.query_cost,
+            cost: self.query_cost,
+            start_query: start,
+        };
+        // A decision whose fixed part already overran gets no queries.
+        if budget < self.decide_cost {
+            clock.budget = 0;
+        }
+        let d = match *self.policy.controller() {
+            ControllerKind::Bas => self.bas(&mut z, &mut clock, counter),
+            ControllerKind::Discrete { actions } => self.discrete(actions, &z, &mut clock, counter),
+            ControllerKind::Exhaustive { per_dim } => {
+                self.exhaustive(per_dim, &mut z, &mut clock, counter)
+            }
+            ControllerKind::Aam {
+                factor,
+                min_step,
+                max_step,
+                ..
+            } => self.aam(factor, min_step, max_step, &mut z, &mut clock, counter),
+        };
+        Ok(d)
+    }
+
+    fn bas<C: CycleCounter + ?Sized>(
+        &self,
+        z: &mut [f32; MAX_INPUTS],
+        clock: &mut Clock,
+        counter: &mut C,
+    ) -> Decision {
+        let p = &self.policy;
+        let sd = p.state_dim();
+        let mut search = Search::new(p.actions());
+        let mut a = [0f32; MAX_ACTIONS];
+        let mut queries = 0;
+        let mut truncated = false;
+        while !search.done() {
+            if !clock.query(counter) {
+                truncated = true;
+                break;
+            }
+            search.values(&mut a);
+            p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
+            let (choice, _) = p.greedy(z, |c| search.allowed(c));
+            search.apply(choice);
+            queries += 1;
+            clock.done(counter);
+        }
+        search.values(&mut a);
+        Decision {
+            action: action_of(&a, p.actions().len()),
+            bits: search.step(),
+            queries,
+            truncated,
+        }
+    }
+
+    fn discrete<C: CycleCounter + ?Sized>(
+        &self,
+        actions: F32s<'_>,
+        z: &[f32],
+        clock: &mut Clock,
+        counter: &mut C,
+    ) -> Decision {
+        let p = &self.policy;
+        let n = p.actions().len();
+        if !clock.query(counter) {
+            return self.nothing();
+        }
+        let (best, _) = p.greedy(z, |_| true);
+        clock.done(counter);
+        let mut action = Action::new();
+        for j in 0..n {
+            let _ = action.push(actions.get(best * n + j));
+        }
+        Decision {
+            action,
+            bits: ceil_log2(p.blocks() as u32),
+            queries: 1,
+            truncated: false,
+        }
+    }
+
+    fn exhaustive<C: CycleCounter + ?Sized>(
+        &self,
+        per_dim: u16,
+        z: &mut [f32; MAX_INPUTS],
+        clock: &mut Clock,
+        counter: &mut C,
+    ) -> Decision {
+        let p = &self.policy;
+        let sd = p.state_dim();
+        let spaces = p.actions();
+        let total = ControllerKind::candidates(per_dim, spaces.len());
+        let mut best: Option<([f32; MAX_ACTIONS], f32)> = None;
+        let mut a = [0f32; MAX_ACTIONS];
+        let mut queries = 0;
+        for idx in 0..total {
+            if !clock.query(counter) {
+                break;
+            }
+            let mut rest = idx;
+            for (v, s) in a.iter_mut().zip(spaces) {
+                let k = rest % per_dim as u32;
+                rest /= per_dim as u32;
+                *v = s.value_of(k, per_dim as u32 - 1);
+            }
+            p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
+            let (_, v) = p.greedy(z, |_| true);
+            if best.is_none_or(|(_, b)| v > b) {
+                best = Some((a, v));
+            }
+            queries += 1;
+            clock.done(counter);
+        }
+        match best {
+            None => self.nothing(),
+            Some((a, _)) => Decision {
+                action: action_of(&a, spaces.len()),
+                bits: if queries == total {
+                    ceil_log2(total)
+                } else {
+                    0
+                },
+                queries,
+                truncated: queries < total,
+            },
+        }
+    }
+
+    fn aam<C: CycleCounter + ?Sized>(
+        &mut self,
+        factor: f32,
+        min_step: f32,
+        max_step: f32,
+        z: &mut [f32; MAX_INPUTS],
+        clock: &mut Clock,
+        counter: &mut C,
+    ) -> Decision {
+        let p = &self.policy;
+        let sd = p.state_dim();
+        let spaces = p.actions();
+        let mut a = [0f32; MAX_ACTIONS];
+        for ((v, s), &u) in a.iter_mut().zip(spaces).zip(&self.aam.pos) {
+            *v = s.value_at_fraction(u);
+        }
+        if !clock.query(counter) {
+            return Decision {
+                action: action_of(&a, spaces.len()),
+                bits: 0,
+                queries: 0,
+                truncated: true,
+            };
+        }
+        p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
+        let (choice, _) = p.greedy(z, |_| true);
+        clock.done(counter);
+        let st = &mut self.aam;
+        for (j, s) in spaces.iter().enumerate() {
+            let e: i8 = if choice & (1 << j) != 0 { 1 } else { -1 };
+            let (Some(pos), Some(step), Some(prev)) =
+                (st.pos.get_mut(j), st.step.get_mut(j), st.prev.get_mut(j))
+            else {
+                continue;
+            };
+            // Delta_t = Delta_{t-1} K^(e_t e_{t-1}); no change on the first call.
+            match e * *prev {
+                1 => *step *= factor,
+                -1 => *step /= factor,
+                _ => {}
+            }
+            *step = step.max(min_step).min(max_step);
+            *prev = e;
+            let grid = (s.levels() - 1) as f32;
+            *pos = (*pos + f32::from(e) * *step / grid).clamp(0.0, 1.0);
+            if let Some(v) = a.get_mut(j) {
+                *v = s.value_at_fraction(*pos);
+            }
+        }
+        Decision {
+            action: action_of(&a, spaces.len()),
+            bits: 1,
+            queries: 1,
+            truncated: false,
+        }
+    }
+
+    fn nothing(&self) -> Decision {
+        Decision {
+            action: self.policy.safe_action(),
+            bits: 0,
+            queries: 0,
+            truncated: true,
+        }
+    }
+}
+
+/// Budget bookkeeping for one decision.
+struct Clock {
+    start: u32,
+    budget: u32,
+    /// Bound on one query: the model's cost, raised to the slowest query seen.
+    bound: u32,
+    cost: u32,
+    start_query: u32,
+}
+
+impl Clock {
+    /// Whether one more query fits; records when it starts.
+    #[inline]
+    fn query<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) -> bool {
+        let now = counter.now();
+        let spent = now.wrapping_sub(self.start);
+        self.start_query = now;
+        spent.saturating_add(self.bound) <= self.budget
+    }
+
+    /// Charges a finished query and widens the bound if it took longer than modelled.
+    #[inline]
+    fn done<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) {
+        counter.charge(self.cost);
+        let took = counter.now().wrapping_sub(self.start_query);
+        self.bound = self.bound.max(took);
+    }
+}
+
+fn action_of(a: &[f32; MAX_ACTIONS], n: usize) -> Action {
+    let mut out = Action::new();
+    for &v in a.iter().take(n) {
+        let _ = out.push(v);
+    }
+    out
+}
+
+fn ceil_log2(n: u32) -> u8 {
+    (32 - n.saturating_sub(1).leading_zeros()) as u8
+}
+
+/// Modelled cycles of one query of `policy`.
+pub fn query_cost(policy: &Policy<'_>, m: &CostModel) -> u32 {
+    let n = policy.actions().len() as u32;
+    let blocks = policy.blocks() as u32;
+    let (exp, sqrt) = match policy.kernel() {
+        MathKernel::Exact => (m.exp_exact, m.sqrt_exact),
+        MathKernel::Fast => (m.exp_fast, m.sqrt_fast),
+    };
+    let searched = match policy.controller() {
+        ControllerKind::Discrete { .. } => 0,
+        _ => n,
+    };
+    let inputs = policy.inputs() as u32;
+    let features = policy.basis().features() as u32;
+    let basis = match policy.basis() {
+        Basis::Rbf(r) => {
+            let centres = features - u32::from(r.constant());
+            let radial = match r.kernel() {
+                crate::basis::RbfKernel::Distance => exp + sqrt,
+                crate::basis::RbfKernel::Gaussian => exp,
+            };
+            centres.saturating_mul(radial + m.per_centre_input * inputs)
+        }
+        Basis::Poly(p) => {
+            let factors: u32 = p.exponents().iter().map(|&e| e as u32).sum();
+            (factors + features).saturating_mul(m.per_term_factor)
+        }
+        Basis::Trees(_) => policy.tree_depths().saturating_mul(m.per_tree_node),
+    };
+    m.query
+        .saturating_add(searched.saturating_mul(m.per_action + m.per_input))
+        .saturating_add(basis)
+        .saturating_add(features.saturating_mul(blocks).saturating_mul(m.per_weight))
+        .saturating_add(blocks.saturating_mul(m.per_block))
+}
+
+#[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::unwrap_used)]
+mod test {
+    use super::*;
+    use crate::budget::{SimCounter, UNLIMITED};
+    use crate::testkit;
+    extern crate std;
+    use std::vec::Vec;
+
+    fn controller(blob: &[u8]) -> Controller<'_> {
+        Controller::new(Policy::new_checked(blob).unwrap())
+    }
+
+    #[test]
+    fn bas_replays_algorithm_2() {
+        // decide() equals a hand-run of Search with the greedy choice at each point.
+        let blob = testkit::pendulum_bas(8, MathKernel::Exact)
+            .to_blob()
+            .unwrap();
+        let mut ctl = controller(&blob);
+        let p = ctl.policy().clone();
+        for state in [[0.1f32, -0.3], [-0.5, 0.2], [0.0, 0.0], [1.2, 1.9]] {
+            let d = ctl
+                .decide(&state, UNLIMITED, &mut SimCounter::new())
+                .unwrap();
+            let mut s = Search::new(p.actions());
+            while !s.done() {
+                let mut a = [0f32; 1];
+                s.values(&mut a);
+                let mut z = [0f32; 3];
+                p.normalise(&[state[0], state[1], a[0]], &mut z);
+                let (c, _) = p.greedy(&z, |_| true);
+                s.apply(c);
+            }
+            let mut a = [0f32; 1];
+            s.values(&mut a);
+            assert_eq!(&d.action[..], &a[..]);
+            assert_eq!((d.bits, d.queries, d.truncated), (8, 8, false));
+        }
+    }
+
+    #[test]
+    fn tracking_reaches_the_nearest_grid_action() {
+        for bits in [&[6u8][..], &[5, 3], &[4, 4, 2, 1]] {
+            let blob = testkit::tracking_bas(bits).to_blob().unwrap();
+            let mut ctl = controller(&blob);
+            let target: Vec<f32> = (0..bits.len()).map(|j| 0.37 - 0.3 * j as f32).collect();
+            let d = ctl
+                .decide(&target, UNLIMITED, &mut SimCounter::new())
+                .unwrap();
+            for (j, space) in ctl.policy().actions().iter().enumerate() {
+                let want = space.grid_value(space.nearest_index(target[j]));
+                assert_eq!(d.action[j], want, "bits {bits:?} var {j}");
+            }
+            assert_eq!(d.bits, *bits.iter().max().unwrap());
+        }
+    }
+
+    #[test]
+    fn a_budget_for_k_queries_resolves_k_bits() {
+        let blob = testkit::pendulum_bas(8, MathKernel::Exact)
+            .to_blob()
+            .unwrap();
+        let mut ctl = controller(&blob);
+        let full = ctl
+            .decide(&[0.2, 0.1], UNLIMITED, &mut SimCounter::new())
+            .unwrap();
+        for k in 0..=8u32 {
+            let budget = ctl.budget_for(k);
+            let mut clock = SimCounter::new();
+            let d = ctl.decide(&[0.2, 0.1], budget, &mut clock).unwrap();
+            assert_eq!(d.bits as u32, k);
+            assert_eq!(d.queries, k);
+            assert_eq!(d.truncated, k < 8);
+            assert!(clock.cycles() <= budget);
+            // One cycle less cannot afford the k-th query.
+            if k > 0 {
+                let d2 = ctl
+                    .decide(&[0.2, 0.1], budget - 1, &mut SimCounter::new())
+                    .unwrap();
+                assert_eq!(d2.bits as u32, k - 1);
+            }
+            let space = ctl.policy().actions()[0];
+            assert!(d.action[0] >= space.lo() && d.action[0] <= space.hi());
+            // The coarse action is the centre of the interval that holds the full one.
+            let half = (space.hi() - space.lo()) / (1u32 << k) as f32 / 2.0;
+            assert!((d.action[0] - full.action[0]).abs() <= half + 1e-3);
+        }
+    }
+
+    #[test]
+    fn zero_budget_returns_the_centre() {
+        for spec in testkit::all() {
+            let blob = spec.to_blob().unwrap();
+            let mut ctl = controller(&blob);
+            let state = std::vec![0.1f32; ctl.policy().state_dim()];
+            let d = ctl.decide(&state, 0, &mut SimCounter::new()).unwrap();
+            assert_eq!(
+                d.action,
+                ctl.policy().safe_action(),
+                "{:?}",
+                spec.controller
+            );
+            assert_eq!((d.bits, d.queries), (0, 0));
+            assert!(d.truncated);
+        }
+    }
+
+    #[test]
+    fn bad_states_are_typed_errors() {
+        let blob = testkit::pendulum_bas(8, MathKernel::Exact)
+            .to_blob()
+            .unwrap();
+        let mut ctl = controller(&blob);
+        let mut c = SimCounter::new();
+        assert_eq!(
+            ctl.decide(&[0.1], UNLIMITED, &mut c),
+            Err(Error::StateLength)
+        );
+        assert_eq!(
+            ctl.decide(&[0.1, 0.2, 0.3], UNLIMITED, &mut c),
+            Err(Error::StateLength)
+        );
+        assert_eq!(
+            ctl.decide(&[f32::NAN, 0.2], UNLIMITED, &mut c),
+            Err(Error::NonFiniteState)
+        );
+        assert_eq!(
+            ctl.decide(&[0.0, f32::NEG_INFINITY], UNLIMITED, &mut c),
+            Err(Error::NonFiniteState)
+        );
+        assert_eq!(&ctl.policy().safe_action()[..], &[0.0]);
+    }
+
+    #[test]
+    fn aam_follows_its_step_rule() {
+        let blob = testkit::sign_aam().to_blob().unwrap();
+        let mut ctl = controller(&blob);
+        let grid = 255.0f32;
+        let mut pos = 0.5f32;
+        // (state sign, expected step): first step unchanged, then x2 while repeating,
+        // /2 on a flip.
+        let plan = [
+            (1.0, 4.0),
+            (1.0, 8.0),
+            (1.0, 16.0),
+            (-1.0, 8.0),
+            (-1.0, 16.0),
+            (1.0, 8.0),
+        ];
+        for (s, step) in plan {
+            let d = ctl.decide(&[s], UNLIMITED, &mut SimCounter::new()).unwrap();
+            pos += s * step / grid;
+            let want = ctl.policy().actions()[0].value_at_fraction(pos);
+            assert_eq!(d.action[0], want);
+            assert_eq!((d.bits, d.queries), (1, 1));
+        }
+        // The step saturates at max_step and the position at the range.
+        for _ in 0..20 {
+            ctl.decide(&[1.0], UNLIMITED, &mut SimCounter::new())
+                .unwrap();
+        }
+        let d = ctl
+            .decide(&[1.0], UNLIMITED, &mut SimCounter::new())
+            .unwrap();
+        assert_eq!(d.action[0], 1.0);
+        ctl.reset();
+        let d = ctl
+            .decide(&[-1.0], UNLIMITED, &mut SimCounter::new())
+            .unwrap();
+        assert_eq!(
+            d.action[0],
+            ctl.policy().actions()[0].value_at_fraction(0.5 - 4.0 / grid)
+        );
+    }
+
+    #[test]
+    fn exhaustive_is_greedy_and_anytime() {
+        let blob = testkit::tracking_exhaustive(21).to_blob().unwrap();
+        let mut ctl = controller(&blob);
+        let d = ctl
+            .decide(&[0.33], UNLIMITED, &mut SimCounter::new())
+            .unwrap();
+        // Candidates are -1, -0.9, ..., 1: the nearest to 0.33 is 0.3.
+        assert!((d.action[0] - 0.3).abs() < 1e-6, "{:?}", d.action);
+        assert_eq!((d.queries, d.bits, d.truncated), (21, 5, false));
+        // With budget for 5 candidates only (-1 .. -0.6), the best of those is -0.6.
+        let d = ctl
+            .decide(&[0.33], ctl.budget_for(5), &mut SimCounter::new())
+            .unwrap();
+        assert!((d.action[0] + 0.6).abs() < 1e-6, "{:?}", d.action);
+        assert_eq!((d.queries, d.truncated), (5, true));
+    }
+
+    #[test]
+    fn discrete_picks_the_best_block() {
+        let blob = testkit::sign_discrete().to_blob().unwrap();
+        let mut ctl = controller(&blob);
+        let mut act = |s: f32| ctl.decide(&[s], UNLIMITED, &mut SimCounter::new()).unwrap();
+        assert_eq!(&act(-0.5).action[..], &[-1.0]);
+        assert_eq!(&act(0.05).action[..], &[0.0]);
+        assert_eq!(&act(0.5).action[..], &[1.0]);
+        assert_eq!(act(0.5).bits, 2);
+    }
+
+    #[test]
+    fn trees_drive_the_search() {
+        let blob = testkit::tracking_trees().to_blob().unwrap();
+        let mut ctl = controller(&blob);
+        let d = ctl
+            .decide(&[0.9], UNLIMITED, &mut SimCounter::new())
+            .unwrap();
+        let space = ctl.policy().actions()[0];
+        // Ends on a grid action next to 0.25.
+        assert!((d.action[0] - 0.25).abs() <= 2.0 / 63.0, "{:?}", d.action);
+        assert_eq!(d.bits, space.bits());
+    }
+
+    #[test]
+    fn a_slow_counter_widens_the_bound() {
+        // A counter that runs 3x the model: the first query reveals it, and the search
+        // stops before a query that the measured bound says would overrun.
+        struct Slow(u32);
+        impl CycleCounter for Slow {
+            fn now(&mut self) -> u32 {
+                self.0
+            }
+            fn charge(&mut self, c: u32) {
+                self.0 += 3 * c;
+            }
+        }
+        let blob = testkit::pendulum_bas(8, MathKernel::Exact)
+            .to_blob()
+            .unwrap();
+        let mut ctl = controller(&blob);
+        let budget = ctl.budget_for(8);
+        let mut slow = Slow(0);
+        let d = ctl.decide(&[0.1, 0.1], budget, &mut slow).unwrap();
+        assert!(slow.0 <= budget, "spent {} of {budget}", slow.0);
+        assert!(d.truncated && d.bits < 8);
+    }
+}

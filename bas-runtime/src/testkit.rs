@@ -1,0 +1,214 @@
+//! Policies of every controller and basis kind, for the unit tests.
+
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+
+extern crate std;
+use std::vec;
+use std::vec::Vec;
+
+use crate::basis::RbfKernel;
+use crate::blob::{ActionSpec, BasisSpec, ControllerSpec, PolicySpec, SkewSpec, TreeNodeSpec};
+use crate::MathKernel;
+
+fn linear(lo: f32, hi: f32, bits: u8) -> ActionSpec {
+    ActionSpec {
+        lo,
+        hi,
+        bits,
+        skew: SkewSpec::Linear,
+    }
+}
+
+/// The paper's pendulum architecture with arbitrary weights.
+pub fn pendulum_bas(bits: u8, kernel: MathKernel) -> PolicySpec {
+    PolicySpec {
+        domain: "pendulum".into(),
+        state_dim: 2,
+        discount: 0.95,
+        kernel,
+        actions: vec![linear(-50.0, 50.0, bits)],
+        normalise: vec![(0.0, core::f32::consts::FRAC_PI_2), (0.0, 2.0), (0.0, 50.0)],
+        basis: BasisSpec::Rbf {
+            constant: true,
+            kernel: RbfKernel::Distance,
+            sigma: 1.0,
+            levels: vec![vec![-1.0, 0.0, 1.0]; 3],
+        },
+        controller: ControllerSpec::Bas,
+        weights: (0..56).map(|i| ((i * 7 % 11) as f32 - 5.0) * 0.1).collect(),
+    }
+}
+
+/// Degree-one polynomial over the inputs.
+fn identity_terms(inputs: usize) -> Vec<Vec<u8>> {
+    (0..inputs)
+        .map(|i| (0..inputs).map(|j| u8::from(i == j)).collect())
+        .collect()
+}
+
+/// A BAS policy over `n` action variables in `[-1, 1]` whose joint decision at each
+/// step increases exactly the variables below the state's target for them: the search
+/// ends at the grid action nearest the state.
+pub fn tracking_bas(bits: &[u8]) -> PolicySpec {
+    let n = bits.len();
+    let inputs = 2 * n;
+    let mut weights = Vec::new();
+    for c in 0..(1 << n) {
+        let mut w = vec![0.0f32; inputs];
+        for j in 0..n {
+            let sign = if c & (1 << j) != 0 { 1.0 } else { -1.0 };
+            w[j] = sign;
+            w[n + j] = -sign;
+        }
+        weights.extend(w);
+    }
+    PolicySpec {
+        domain: "tracking".into(),
+        state_dim: n as u8,
+        discount: 0.9,
+        kernel: MathKernel::Exact,
+        actions: bits.iter().map(|&b| linear(-1.0, 1.0, b)).collect(),
+        normalise: vec![(0.0, 1.0); inputs],
+        basis: BasisSpec::Poly {
+            inputs: inputs as u8,
+            terms: identity_terms(inputs),
+        },
+        controller: ControllerSpec::Bas,
+        weights,
+    }
+}
+
+/// An exhaustive policy over one action in `[-1, 1]` whose value `2 a s - a^2` peaks at
+/// `a = s`.
+pub fn tracking_exhaustive(per_dim: u16) -> PolicySpec {
+    PolicySpec {
+        domain: "tracking".into(),
+        state_dim: 1,
+        discount: 0.9,
+        kernel: MathKernel::Exact,
+        actions: vec![linear(-1.0, 1.0, 8)],
+        normalise: vec![(0.0, 1.0); 2],
+        basis: BasisSpec::Poly {
+            inputs: 2,
+            terms: vec![vec![1, 1], vec![0, 2]],
+        },
+        controller: ControllerSpec::Exhaustive { per_dim },
+        weights: vec![2.0, -1.0],
+    }
+}
+
+/// Three actions {-1, 0, 1}; block values `-s, 0.1, s`: act with the sign of the state.
+pub fn sign_discrete() -> PolicySpec {
+    PolicySpec {
+        domain: "tracking".into(),
+        state_dim: 1,
+        discount: 0.9,
+        kernel: MathKernel::Exact,
+        actions: vec![linear(-1.0, 1.0, 8)],
+        normalise: vec![(0.0, 1.0)],
+        basis: BasisSpec::Poly {
+            inputs: 1,
+            terms: vec![vec![0], vec![1]],
+        },
+        controller: ControllerSpec::Discrete {
+            actions: vec![vec![-1.0], vec![0.0], vec![1.0]],
+        },
+        weights: vec![0.0, -1.0, 0.1, 0.0, 0.0, 1.0],
+    }
+}
+
+/// AAM whose decision is "increase" exactly when the state is positive.
+pub fn sign_aam() -> PolicySpec {
+    PolicySpec {
+        domain: "tracking".into(),
+        state_dim: 1,
+        discount: 0.9,
+        kernel: MathKernel::Exact,
+        actions: vec![linear(-1.0, 1.0, 8)],
+        normalise: vec![(0.0, 1.0); 2],
+        basis: BasisSpec::Poly {
+            inputs: 2,
+            terms: vec![vec![1, 0]],
+        },
+        controller: ControllerSpec::Aam {
+            factor: 2.0,
+            initial_step: 4.0,
+            min_step: 1.0,
+            max_step: 64.0,
+        },
+        weights: vec![-1.0, 1.0],
+    }
+}
+
+/// BAS with trees over `(s, a)`: block 1 (increase) is worth more when `a < 0.25`,
+/// block 0 otherwise, so the search converges to 0.25 whatever the state.
+pub fn tracking_trees() -> PolicySpec {
+    // Two trees per block, the second a constant leaf, to exercise averaging.
+    let split = |right| TreeNodeSpec {
+        feature: Some(1),
+        value: 0.0,
+        right,
+    };
+    let leaf = |value| TreeNodeSpec {
+        feature: None,
+        value,
+        right: 0,
+    };
+    let mut nodes = Vec::new();
+    let mut roots = Vec::new();
+    for block in 0..2 {
+        roots.push(nodes.len() as u32);
+        let start = nodes.len() as u32;
+        let mut s = split(start + 2);
+        s.value = 0.25;
+        nodes.push(s);
+        nodes.push(leaf(if block == 1 { 1.0 } else { 0.0 }));
+        nodes.push(leaf(if block == 1 { 0.0 } else { 1.0 }));
+        roots.push(nodes.len() as u32);
+        nodes.push(leaf(0.5));
+    }
+    PolicySpec {
+        domain: "tracking".into(),
+        state_dim: 1,
+        discount: 0.9,
+        kernel: MathKernel::Fast,
+        actions: vec![linear(-1.0, 1.0, 6)],
+        normalise: vec![(0.0, 1.0); 2],
+        basis: BasisSpec::Trees {
+            inputs: 2,
+            trees_per_block: 2,
+            roots,
+            nodes,
+        },
+        controller: ControllerSpec::Bas,
+        weights: vec![],
+    }
+}
+
+/// A skewed action space, Gaussian kernel, and the fast kernel.
+pub fn skewed_rbf() -> PolicySpec {
+    let mut p = pendulum_bas(10, MathKernel::Fast);
+    p.actions[0].skew = SkewSpec::Table {
+        knots: vec![-50.0, -10.0, 0.0, 10.0, 50.0],
+    };
+    if let BasisSpec::Rbf { kernel, .. } = &mut p.basis {
+        *kernel = RbfKernel::Gaussian;
+    }
+    p
+}
+
+/// One policy of every kind.
+pub fn all() -> Vec<PolicySpec> {
+    let mut power = tracking_bas(&[5, 3]);
+    power.actions[1].skew = SkewSpec::Power { exponent: 2.0 };
+    vec![
+        pendulum_bas(8, MathKernel::Exact),
+        skewed_rbf(),
+        tracking_bas(&[6]),
+        power,
+        tracking_exhaustive(33),
+        sign_discrete(),
+        sign_aam(),
+        tracking_trees(),
+    ]
+}

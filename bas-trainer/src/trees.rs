@@ -1,0 +1,1050 @@
+//! Extra-Trees regression (Geurts, Ernst & Wehenkel 2006, "Extremely randomized trees"),
+//! the function approximator of Fitted Q-Iteration (Ernst, Geurts & Wehenkel 2005).
+//!
+//! The forest is stored flat, in pre-order, with `f32` thresholds and leaf values, exactly as
+//! the runtime evaluates it: a split sends `x` left when `x[feature] < threshold` (both `f32`),
+//! and the fitter uses that very comparison on the very same `f32` values, so the runtime
+//! reproduces the partition computed during fitting bit for bit.
+//!
+//! Algorithm, per node with sample set `S` (Geurts 2006, regression):
+//! * `|S| < n_min`, or all targets in `S` equal, or every input constant in `S` → leaf holding
+//!   the mean target (accumulated in `f64`, rounded once to `f32`);
+//! * otherwise draw `K` inputs without replacement among those that are not constant in `S`,
+//!   for each draw a cut-point uniformly in `(min_S, max_S)`, score each split by its relative
+//!   variance reduction and keep the best; partition `S` and recurse on both halves.
+//!
+//! Each tree has its own ChaCha8 stream derived from `(seed, tree index)`, so a forest depends
+//! only on its inputs and the seed, never on the number of rayon threads.
+
+use std::fmt;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+/// Marker in [`Node::feature`] for a leaf.
+pub const LEAF: u16 = u16::MAX;
+
+/// Largest supported number of input features (`LEAF` is reserved).
+pub const MAX_FEATURES: usize = u16::MAX as usize - 1;
+
+/// Hyper-parameters of [`fit`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ExtraTreesParams {
+    /// Number of trees `M`.
+    pub n_trees: usize,
+    /// Number of candidate splits per node `K`; `None` means the number of input features
+    /// (Ernst 2005 used `K` = number of inputs). Must be in `1..=d` when given.
+    pub k: Option<usize>,
+    /// Minimum sample count for splitting a node (`n_min`); must be at least 2.
+    pub n_min: usize,
+}
+
+impl Default for ExtraTreesParams {
+    /// `n_trees = 50`, `k = None` (all inputs), `n_min = 2`: the FQI settings of Ernst 2005.
+    fn default() -> Self {
+        Self {
+            n_trees: 50,
+            k: None,
+            n_min: 2,
+        }
+    }
+}
+
+/// One node in pre-order layout. A split node at index i has its left child at i + 1 and its
+/// right child at `right` (an absolute index into the forest's node array,
+/// i + 1 < right < end of its tree). A leaf has feature == LEAF and `value` is its prediction;
+/// a split has `value` = threshold and goes LEFT when x[feature] < threshold, else right.
+/// For a leaf `right` is 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Node {
+    pub feature: u16,
+    pub value: f32,
+    pub right: u32,
+}
+
+impl Node {
+    /// Whether this node is a leaf.
+    pub fn is_leaf(&self) -> bool {
+        self.feature == LEAF
+    }
+}
+
+/// A fitted forest: all trees' nodes concatenated in tree order.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Forest {
+    pub nodes: Vec<Node>,
+    /// `roots[t]` = index of tree t's first node; tree t spans `roots[t]..roots[t+1]`
+    /// (or `..nodes.len()` for the last tree).
+    pub roots: Vec<u32>,
+}
+
+impl Forest {
+    /// Mean over trees of the leaf value reached by `x` (accumulated in `f64`).
+    ///
+    /// # Panics
+    /// If `x` is shorter than a feature index used by the forest.
+    pub fn predict(&self, x: &[f32]) -> f32 {
+        if self.roots.is_empty() {
+            return 0.0;
+        }
+        let sum: f64 = self
+            .roots
+            .iter()
+            .map(|&r| f64::from(self.nodes[self.leaf_index(r, x)].value))
+            .sum();
+        (sum / self.roots.len() as f64) as f32
+    }
+
+    /// Predictions for `x.len() / d` row-major rows of `d` features, in parallel.
+    ///
+    /// # Panics
+    /// If `d == 0` or `x.len()` is not a multiple of `d`.
+    pub fn predict_batch(&self, x: &[f32], d: usize) -> Vec<f32> {
+        assert!(d > 0 && x.len() % d == 0, "x.len() must be a multiple of d");
+        x.par_chunks(d).map(|row| self.predict(row)).collect()
+    }
+
+    /// Number of trees.
+    pub fn n_trees(&self) -> usize {
+        self.roots.len()
+    }
+
+    /// Index of the leaf reached by `x` in the tree whose first node is `root`.
+    pub fn leaf_index(&self, root: u32, x: &[f32]) -> usize {
+        let mut i = root as usize;
+        loop {
+            let node = self.nodes[i];
+            if node.feature == LEAF {
+                return i;
+            }
+            i = if x[node.feature as usize] < node.value {
+                i + 1
+            } else {
+                node.right as usize
+            };
+        }
+    }
+
+    /// Node index range of tree `t`.
+    pub fn tree_range(&self, t: usize) -> std::ops::Range<usize> {
+        let start = self.roots[t] as usize;
+        let end = self
+            .roots
+            .get(t + 1)
+            .map_or(self.nodes.len(), |&r| r as usize);
+        start..end
+    }
+}
+
+/// Why [`fit`] refused its input.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TreesError {
+    /// No samples (`y` is empty).
+    Empty,
+    /// `d` is 0 or above [`MAX_FEATURES`].
+    BadFeatureCount { d: usize },
+    /// `x.len()` differs from `y.len() * d`.
+    ShapeMismatch { x_len: usize, n: usize, d: usize },
+    /// An input is NaN or infinite.
+    NonFiniteInput { row: usize, feature: usize },
+    /// A target is NaN, infinite, or too large to be stored as a finite `f32`.
+    NonFiniteTarget { row: usize },
+    /// `n_trees == 0`.
+    NoTrees,
+    /// `n_min < 2`.
+    NMinTooSmall { n_min: usize },
+    /// `k` is `Some(0)` or larger than `d`.
+    BadK { k: usize, d: usize },
+    /// The forest could need more nodes than a `u32` index can address.
+    TooLarge { n_trees: usize, n: usize },
+}
+
+impl fmt::Display for TreesError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::Empty => write!(f, "extra-trees: no training samples"),
+            Self::BadFeatureCount { d } => write!(
+                f,
+                "extra-trees: feature count d = {d} must be in 1..={MAX_FEATURES}"
+            ),
+            Self::ShapeMismatch { x_len, n, d } => write!(
+                f,
+                "extra-trees: x has {x_len} values but {n} targets x {d} features need {}",
+                n.saturating_mul(d)
+            ),
+            Self::NonFiniteInput { row, feature } => write!(
+                f,
+                "extra-trees: input at row {row}, feature {feature} is not finite"
+            ),
+            Self::NonFiniteTarget { row } => write!(
+                f,
+                "extra-trees: target at row {row} is not finite (or overflows f32)"
+            ),
+            Self::NoTrees => write!(f, "extra-trees: n_trees must be at least 1"),
+            Self::NMinTooSmall { n_min } => {
+                write!(f, "extra-trees: n_min = {n_min} must be at least 2")
+            }
+            Self::BadK { k, d } => write!(f, "extra-trees: k = {k} must be in 1..={d}"),
+            Self::TooLarge { n_trees, n } => write!(
+                f,
+                "extra-trees: {n_trees} trees on {n} samples may exceed u32 node indices"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for TreesError {}
+
+/// Fits an Extra-Trees regression forest.
+///
+/// `x`: row-major, `n = y.len()` rows of `d` features each (`f32`, because the runtime
+/// evaluates in `f32` and must take the same branches); `y`: targets.
+/// Tree `t` draws from `ChaCha8Rng::seed_from_u64(seed)` on stream `t`; trees are built in
+/// parallel on the current rayon pool and the result does not depend on its size.
+pub fn fit(
+    x: &[f32],
+    d: usize,
+    y: &[f64],
+    params: &ExtraTreesParams,
+    seed: u64,
+) -> Result<Forest, TreesError> {
+    let n = y.len();
+    if n == 0 {
+        return Err(TreesError::Empty);
+    }
+    if d == 0 || d > MAX_FEATURES {
+        return Err(TreesError::BadFeatureCount { d });
+    }
+    if n.checked_mul(d) != Some(x.len()) {
+        return Err(TreesError::ShapeMismatch {
+            x_len: x.len(),
+            n,
+            d,
+        });
+    }
+    if params.n_trees == 0 {
+        return Err(TreesError::NoTrees);
+    }
+    if params.n_min < 2 {
+        return Err(TreesError::NMinTooSmall {
+            n_min: params.n_min,
+        });
+    }
+    let k = params.k.unwrap_or(d);
+    if k == 0 || k > d {
+        return Err(TreesError::BadK { k, d });
+    }
+    // A binary tree with at most n leaves has at most 2n - 1 nodes.
+    let max_nodes = (2 * n - 1).checked_mul(params.n_trees);
+    if max_nodes.is_none_or(|m| m > u32::MAX as usize) {
+        return Err(TreesError::TooLarge {
+            n_trees: params.n_trees,
+            n,
+        });
+    }
+    if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+        return Err(TreesError::NonFiniteInput {
+            row: i / d,
+            feature: i % d,
+        });
+    }
+    if let Some(row) = y.iter().position(|v| !(v.abs() <= f64::from(f32::MAX))) {
+        return Err(TreesError::NonFiniteTarget { row });
+    }
+
+    // Column-major copy: every per-node pass reads one contiguous slice.
+    let mut cols = vec![0.0f32; n * d];
+    for (i, row) in x.chunks_exact(d).enumerate() {
+        for (f, &v) in row.iter().enumerate() {
+            cols[f * n + i] = v;
+        }
+    }
+    let data = Data {
+        cols: &cols,
+        y,
+        n,
+        d,
+        k,
+        n_min: params.n_min,
+    };
+
+    let trees: Vec<Vec<Node>> = (0..params.n_trees)
+        .into_par_iter()
+        .map_init(
+            || Workspace::new(n, d),
+            |ws, t| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(t as u64);
+                build_tree(&data, ws, &mut rng)
+            },
+        )
+        .collect();
+
+    let total: usize = trees.iter().map(Vec::len).sum();
+    let mut nodes = Vec::with_capacity(total);
+    let mut roots = Vec::with_capacity(trees.len());
+    for tree in trees {
+        let off = nodes.len() as u32;
+        roots.push(off);
+        nodes.extend(tree.into_iter().map(|mut node| {
+            if node.feature != LEAF {
+                node.right += off;
+            }
+            node
+        }));
+    }
+    Ok(Forest { nodes, roots })
+}
+
+/// Validated training data shared by all trees.
+struct Data<'a> {
+    /// Column-major inputs: feature `f` of sample `i` at `f * n + i`.
+    cols: &'a [f32],
+    y: &'a [f64],
+    n: usize,
+    d: usize,
+    k: usize,
+    n_min: usize,
+}
+
+/// One copy of the samples: column-major inputs (feature `f` of slot `i` at `f * n + i`) and
+/// targets, in the same slot order.
+struct Buf {
+    cols: Vec<f32>,
+    y: Vec<f64>,
+}
+
+/// Per-thread scratch reused across trees. The samples are physically permuted so that each
+/// node's samples occupy a contiguous range of slots: a node at depth `k` reads its range in
+/// `bufs[k % 2]` and scatters its children into the same range of the other buffer, so every
+/// per-node pass is a sequential scan.
+struct Workspace {
+    bufs: [Buf; 2],
+    feats: Vec<usize>,
+    slots: Vec<u32>,
+    stack: Vec<Task>,
+}
+
+impl Workspace {
+    fn new(n: usize, d: usize) -> Self {
+        let buf = || Buf {
+            cols: vec![0.0; n * d],
+            y: vec![0.0; n],
+        };
+        Self {
+            bufs: [buf(), buf()],
+            feats: (0..d).collect(),
+            slots: vec![0; n],
+            stack: Vec::new(),
+        }
+    }
+}
+
+/// A pending node: samples `start..end` of buffer `buf`; `parent` is the split whose `right`
+/// must point at it, or `NO_PARENT` for the root and for left children (which land at
+/// parent + 1).
+#[derive(Clone, Copy)]
+struct Task {
+    start: usize,
+    end: usize,
+    parent: u32,
+    buf: u8,
+}
+
+const NO_PARENT: u32 = u32::MAX;
+
+/// A leaf predicting `mean` (rounded to `f32`).
+fn leaf_node(mean: f64) -> Node {
+    Node {
+        feature: LEAF,
+        value: mean as f32,
+        right: 0,
+    }
+}
+
+/// Builds one tree; `right` indices are relative to the tree's first node.
+fn build_tree(data: &Data<'_>, ws: &mut Workspace, rng: &mut ChaCha8Rng) -> Vec<Node> {
+    let Data { n, d, k, n_min, .. } = *data;
+    ws.bufs[0].cols.copy_from_slice(data.cols);
+    ws.bufs[0].y.copy_from_slice(data.y);
+    for (i, f) in ws.feats.iter_mut().enumerate() {
+        *f = i;
+    }
+    let mut nodes: Vec<Node> = Vec::with_capacity((2 * n / n_min).max(1));
+    ws.stack.clear();
+    ws.stack.push(Task {
+        start: 0,
+        end: n,
+        parent: NO_PARENT,
+        buf: 0,
+    });
+
+    while let Some(Task {
+        start,
+        end,
+        parent,
+        buf,
+    }) = ws.stack.pop()
+    {
+        let me = nodes.len() as u32;
+        if parent != NO_PARENT {
+            nodes[parent as usize].right = me;
+        }
+        let len = end - start;
+        let (first, second) = ws.bufs.split_at_mut(1);
+        let (src, dst) = if buf == 0 {
+            (&first[0], &mut second[0])
+        } else {
+            (&second[0], &mut first[0])
+        };
+        if len == 1 {
+            nodes.push(leaf_node(src.y[start]));
+            continue;
+        }
+        let ys = &src.y[start..end];
+        let (sum, y_min, y_max) = sum_min_max_f64(ys);
+        if len < n_min || y_min == y_max {
+            nodes.push(leaf_node(sum / len as f64));
+            continue;
+        }
+
+        // Best of up to K random splits on inputs that are not constant in S. The score is
+        // the between-group sum of squares times len, (len * sum_left - n_left * sum)^2 /
+        // (n_left * n_right); divided by len^2 times the node's total sum of squares it would
+        // be the relative variance reduction, a factor common to all candidates. Scores are
+        // compared by cross-multiplication (no division per candidate).
+        let mut best: Option<(f64, f64, usize, f32, usize)> = None;
+        let mut found = 0;
+        for j in 0..d {
+            if found == k {
+                break;
+            }
+            let f = if k == d {
+                j
+            } else {
+                let r = rng.random_range(j..d);
+                ws.feats.swap(j, r);
+                ws.feats[j]
+            };
+            let col = &src.cols[f * n + start..f * n + end];
+            let (lo, hi) = if len == 2 {
+                (col[0].min(col[1]), col[0].max(col[1]))
+            } else {
+                min_max_f32(col)
+            };
+            if !(hi > lo) {
+                continue;
+            }
+            found += 1;
+            let t = draw_threshold(lo, hi, rng);
+            if len == 2 {
+                // Every split of two samples is the same one-versus-one partition, so all
+                // candidates tie: the first one wins, as it would with exact scores.
+                best = Some((1.0, 1.0, f, t, 1));
+                break;
+            }
+            let (n_left, sum_left) = left_stats(col, ys, t);
+            debug_assert!(n_left > 0 && n_left < len);
+            let c = len as f64 * sum_left - n_left as f64 * sum;
+            let num = c * c;
+            let den = n_left as f64 * (len - n_left) as f64;
+            if best.is_none_or(|(bn, bd, ..)| num * bd > bn * den) {
+                best = Some((num, den, f, t, n_left));
+            }
+        }
+        let Some((_, _, f, t, n_left)) = best else {
+            nodes.push(leaf_node(sum / len as f64));
+            continue;
+        };
+
+        let mid = start + n_left;
+        scatter(src, dst, &mut ws.slots, n, d, start, end, mid, f, t);
+        nodes.push(Node {
+            feature: f as u16,
+            value: t,
+            right: 0,
+        });
+        ws.stack.push(Task {
+            start: mid,
+            end,
+            parent: me,
+            buf: 1 - buf,
+        });
+        ws.stack.push(Task {
+            start,
+            end: mid,
+            parent: NO_PARENT,
+            buf: 1 - buf,
+        });
+    }
+    nodes
+}
+
+/// Smallest `f32` strictly greater than finite `v`.
+fn next_up(v: f32) -> f32 {
+    if v == 0.0 {
+        f32::from_bits(1)
+    } else if v > 0.0 {
+        f32::from_bits(v.to_bits() + 1)
+    } else {
+        f32::from_bits(v.to_bits() - 1)
+    }
+}
+
+/// Uniform cut-point in `(lo, hi)`, rounded to an `f32` `t` with `lo < t <= hi`, so that
+/// `x < t` puts the minimum left and the maximum right: both children are non-empty.
+#[inline(never)]
+fn draw_threshold(lo: f32, hi: f32, rng: &mut ChaCha8Rng) -> f32 {
+    let u: f64 = rng.random();
+    let (lo64, hi64) = (f64::from(lo), f64::from(hi));
+    let t = (lo64 + u * (hi64 - lo64)) as f32;
+    if t <= lo {
+        next_up(lo)
+    } else if t > hi {
+        hi
+    } else {
+        t
+    }
+}
+
+const LANES: usize = 8;
+
+// `f32::min`/`max` vectorise well (minps + a NaN fix-up); the `if a < b` form does not.
+fn min_max_f32(v: &[f32]) -> (f32, f32) {
+    let mut lo = [v[0]; LANES];
+    let mut hi = [v[0]; LANES];
+    let chunks = v.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            lo[l] = lo[l].min(c[l]);
+            hi[l] = hi[l].max(c[l]);
+        }
+    }
+    let mn = rest.iter().chain(&lo).fold(lo[0], |a, &b| a.min(b));
+    let mx = rest.iter().chain(&hi).fold(hi[0], |a, &b| a.max(b));
+    (mn, mx)
+}
+
+fn sum_min_max_f64(v: &[f64]) -> (f64, f64, f64) {
+    const L: usize = 4;
+    let mut s = [0.0f64; L];
+    let mut lo = [v[0]; L];
+    let mut hi = [v[0]; L];
+    let chunks = v.chunks_exact(L);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..L {
+            s[l] += c[l];
+            lo[l] = lo[l].min(c[l]);
+            hi[l] = hi[l].max(c[l]);
+        }
+    }
+    let sum = rest
+        .iter()
+        .fold((s[0] + s[1]) + (s[2] + s[3]), |a, &b| a + b);
+    let mn = rest.iter().chain(&lo).fold(lo[0], |a, &b| a.min(b));
+    let mx = rest.iter().chain(&hi).fold(hi[0], |a, &b| a.max(b));
+    (sum, mn, mx)
+}
+
+/// All-ones when `m`, else zero.
+#[inline(always)]
+fn mask(m: bool) -> u64 {
+    0u64.wrapping_sub(u64::from(m))
+}
+
+/// Count and target sum of the samples with `x < t` (branch-free: the comparisons are
+/// unpredictable).
+#[inline(never)]
+fn left_stats(col: &[f32], ys: &[f64], t: f32) -> (usize, f64) {
+    const L: usize = 4;
+    let mut cnt = [0usize; L];
+    let mut s = [0.0f64; L];
+    let xc = col.chunks_exact(L);
+    let yc = ys.chunks_exact(L);
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (xs, ys) in xc.zip(yc) {
+        for l in 0..L {
+            let m = xs[l] < t;
+            cnt[l] += usize::from(m);
+            s[l] += f64::from_bits(ys[l].to_bits() & mask(m));
+        }
+    }
+    let mut n_left = cnt.iter().sum::<usize>();
+    let mut sum = (s[0] + s[1]) + (s[2] + s[3]);
+    for (&x, &y) in xr.iter().zip(yr) {
+        let m = x < t;
+        n_left += usize::from(m);
+        sum += f64::from_bits(y.to_bits() & mask(m));
+    }
+    (n_left, sum)
+}
+
+/// Copies samples `start..end` (all columns and targets together) from `src` to the same
+/// range of `dst`, those with `src.cols[f][i] < t` to `start..mid` and the others to
+/// `mid..end`, keeping their order. `mid - start` must be the number of samples going left.
+/// `slots` is scratch of at least `end - start` entries.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn scatter(
+    src: &Buf,
+    dst: &mut Buf,
+    slots: &mut [u32],
+    n: usize,
+    d: usize,
+    start: usize,
+    end: usize,
+    mid: usize,
+    f: usize,
+    t: f32,
+) {
+    let len = end - start;
+    let slots = &mut slots[..len];
+    let key = &src.cols[f * n + start..f * n + end];
+    // Destination of each sample, relative to `start`, chosen without branches.
+    let (mut l, mut r) = (0u32, (mid - start) as u32);
+    for (slot, &x) in slots.iter_mut().zip(key) {
+        let m = x < t;
+        *slot = if m { l } else { r };
+        l += u32::from(m);
+        r += u32::from(!m);
+    }
+    debug_assert!(l as usize == mid - start && r as usize == len);
+    let move_range = |from: &[f64], to: &mut [f64]| {
+        for (&v, &s) in from.iter().zip(slots.iter()) {
+            to[s as usize] = v;
+        }
+    };
+    move_range(&src.y[start..end], &mut dst.y[start..end]);
+    for g in 0..d {
+        let from = &src.cols[g * n + start..g * n + end];
+        let to = &mut dst.cols[g * n + start..g * n + end];
+        for (&v, &s) in from.iter().zip(slots.iter()) {
+            to[s as usize] = v;
+        }
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::Rng;
+
+    fn random_data(n: usize, d: usize, seed: u64) -> Vec<f32> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n * d).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+    }
+
+    /// Checks the pre-order layout of every tree.
+    fn check_layout(forest: &Forest, d: usize) {
+        assert!(!forest.roots.is_empty());
+        assert_eq!(forest.roots[0], 0);
+        assert!(forest.roots.windows(2).all(|w| w[0] < w[1]));
+        for t in 0..forest.n_trees() {
+            let range = forest.tree_range(t);
+            assert!(!range.is_empty());
+            // Walk the tree from its root: each node must be visited exactly once, and the
+            // subtree rooted at i must span exactly i..end_of_subtree (pre-order).
+            fn walk(forest: &Forest, i: usize, end: usize, d: usize) -> usize {
+                assert!(i < end, "node index {i} out of tree (end {end})");
+                let node = forest.nodes[i];
+                if node.is_leaf() {
+                    assert!(node.value.is_finite());
+                    return i + 1;
+                }
+                assert!((node.feature as usize) < d);
+                assert!(node.value.is_finite());
+                let r = node.right as usize;
+                assert!(i + 1 < r && r < end, "split {i}: right {r}, end {end}");
+                let after_left = walk(forest, i + 1, end, d);
+                assert_eq!(after_left, r, "left subtree of {i} must end at right child");
+                walk(forest, r, end, d)
+            }
+            assert_eq!(walk(forest, range.start, range.end, d), range.end);
+        }
+    }
+
+    fn params(n_trees: usize, n_min: usize) -> ExtraTreesParams {
+        ExtraTreesParams {
+            n_trees,
+            k: None,
+            n_min,
+        }
+    }
+
+    #[test]
+    fn default_params() {
+        let p = ExtraTreesParams::default();
+        assert_eq!((p.n_trees, p.k, p.n_min), (50, None, 2));
+    }
+
+    #[test]
+    fn step_function_is_fit_exactly() {
+        let n = 300;
+        let d = 2;
+        let x = random_data(n, d, 1);
+        let y: Vec<f64> = x
+            .chunks(d)
+            .map(|r| if r[1] < 0.25 { -3.0 } else { 5.0 })
+            .collect();
+        let forest = fit(&x, d, &y, &params(10, 2), 7).unwrap();
+        check_layout(&forest, d);
+        for (row, &target) in x.chunks(d).zip(&y) {
+            assert_eq!(forest.predict(row), target as f32);
+        }
+    }
+
+    #[test]
+    fn layout_invariants_with_k_and_n_min() {
+        let n = 500;
+        let d = 4;
+        let x = random_data(n, d, 2);
+        let y: Vec<f64> = x.chunks(d).map(|r| f64::from(r[0] * r[3])).collect();
+        for (k, n_min) in [(None, 2), (Some(1), 2), (Some(2), 5), (Some(4), 50)] {
+            let p = ExtraTreesParams {
+                n_trees: 5,
+                k,
+                n_min,
+            };
+            let forest = fit(&x, d, &y, &p, 3).unwrap();
+            check_layout(&forest, d);
+            assert_eq!(forest.n_trees(), 5);
+        }
+    }
+
+    #[test]
+    fn constant_inputs_and_targets_give_leaves() {
+        // All inputs constant: each tree is a single leaf with the mean.
+        let x = vec![1.0f32; 10 * 3];
+        let y: Vec<f64> = (0..10).map(f64::from).collect();
+        let forest = fit(&x, 3, &y, &params(3, 2), 0).unwrap();
+        assert_eq!(forest.nodes.len(), 3);
+        assert!(forest.nodes.iter().all(|n| n.is_leaf() && n.value == 4.5));
+        // Constant targets.
+        let x = random_data(10, 2, 4);
+        let forest = fit(&x, 2, &[2.5; 10], &params(2, 2), 0).unwrap();
+        assert_eq!(forest.nodes.len(), 2);
+        assert_eq!(forest.predict(&[0.0, 0.0]), 2.5);
+        // Only feature 1 varies: every split uses it.
+        let x: Vec<f32> = (0..40).flat_map(|i| [3.0, i as f32, -1.0]).collect();
+        let y: Vec<f64> = (0..40).map(|i| f64::from(i * i)).collect();
+        for k in [Some(1), Some(2), None] {
+            let p = ExtraTreesParams {
+                n_trees: 4,
+                k,
+                n_min: 2,
+            };
+            let forest = fit(&x, 3, &y, &p, 9).unwrap();
+            check_layout(&forest, 3);
+            assert!(forest.nodes.iter().all(|n| n.is_leaf() || n.feature == 1));
+            for (row, &t) in x.chunks(3).zip(&y) {
+                assert_eq!(forest.predict(row), t as f32);
+            }
+        }
+    }
+
+    #[test]
+    fn close_values_are_still_separated() {
+        // Adjacent f32 values: the threshold must land exactly on the larger one.
+        let a = 1.0f32;
+        let b = next_up(a);
+        let c = next_up(b);
+        let x = vec![a, b, c, a, c, b];
+        let y = vec![0.0, 1.0, 2.0, 0.0, 2.0, 1.0];
+        let forest = fit(&x, 1, &y, &params(20, 2), 11).unwrap();
+        check_layout(&forest, 1);
+        for (row, &t) in x.chunks(1).zip(&y) {
+            assert_eq!(forest.predict(row), t as f32);
+        }
+        // Signed zeros compare equal: a constant feature.
+        let forest = fit(&[-0.0, 0.0], 1, &[1.0, 2.0], &params(1, 2), 0).unwrap();
+        assert_eq!(forest.nodes.len(), 1);
+        // Around zero and negatives.
+        let x = vec![-f32::MIN_POSITIVE, 0.0, f32::from_bits(1), -1.0];
+        let y = vec![1.0, 2.0, 3.0, 4.0];
+        let forest = fit(&x, 1, &y, &params(20, 2), 5).unwrap();
+        for (row, &t) in x.chunks(1).zip(&y) {
+            assert_eq!(forest.predict(row), t as f32);
+        }
+    }
+
+    #[test]
+    fn next_up_is_next_f32() {
+        assert_eq!(next_up(1.0), f32::from_bits(1.0f32.to_bits() + 1));
+        assert_eq!(next_up(-1.0), f32::from_bits((-1.0f32).to_bits() - 1));
+        assert!(next_up(-f32::from_bits(1)) == 0.0);
+        assert_eq!(next_up(0.0), f32::from_bits(1));
+        assert_eq!(next_up(-0.0), f32::from_bits(1));
+        assert_eq!(
+            next_up(f32::MAX - 1.0e30),
+            f32::from_bits((f32::MAX - 1.0e30).to_bits() + 1)
+        );
+    }
+
+    /// Mean of the rows that reach each leaf (via `predict`'s comparisons) equals its value.
+    fn check_partition_reproduced(forest: &Forest, x: &[f32], d: usize, y: &[f64]) {
+        for &root in &forest.roots {
+            let mut groups: std::collections::BTreeMap<usize, (f64, usize)> = Default::default();
+            for (row, &t) in x.chunks(d).zip(y) {
+                let e = groups.entry(forest.leaf_index(root, row)).or_default();
+                e.0 += t;
+                e.1 += 1;
+            }
+            for (&leaf, &(s, c)) in &groups {
+                let mean = (s / c as f64) as f32;
+                let v = forest.nodes[leaf].value;
+                assert!(
+                    (mean - v).abs() <= 1e-6 * mean.abs().max(1.0),
+                    "leaf {leaf}: value {v}, mean of its rows {mean}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn predict_reproduces_fitting_partition() {
+        // Distinct targets with n_min = 2: every leaf holds one row (or duplicates of one
+        // input row), so each training row must come back with its own target exactly.
+        let n = 2000;
+        let d = 3;
+        // Coarse grid values make many ties and adjacent f32 thresholds likely.
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let x: Vec<f32> = (0..n * d)
+            .map(|_| rng.random_range(0..64) as f32 * 0.1 + 1e-3)
+            .collect();
+        let y: Vec<f64> = (0..n).map(|i| i as f64 * 0.37 - 100.0).collect();
+        let forest = fit(&x, d, &y, &params(8, 2), 99).unwrap();
+        check_layout(&forest, d);
+        check_partition_reproduced(&forest, &x, d, &y);
+        // Rows with unique inputs end in a leaf of their own.
+        let mut seen = std::collections::HashMap::new();
+        for row in x.chunks(d) {
+            *seen
+                .entry(row.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+                .or_insert(0) += 1;
+        }
+        for &root in &forest.roots {
+            for (row, &t) in x.chunks(d).zip(&y) {
+                let key: Vec<u32> = row.iter().map(|v| v.to_bits()).collect();
+                if seen[&key] == 1 {
+                    assert_eq!(forest.nodes[forest.leaf_index(root, row)].value, t as f32);
+                }
+            }
+        }
+        // Larger n_min: groups of rows, still reproduced.
+        let y2: Vec<f64> = x.chunks(d).map(|r| f64::from(r[0] - r[1] * r[2])).collect();
+        let forest = fit(&x, d, &y2, &params(4, 10), 5).unwrap();
+        check_partition_reproduced(&forest, &x, d, &y2);
+    }
+
+    #[test]
+    fn deterministic_by_seed_and_thread_count() {
+        let n = 3000;
+        let d = 3;
+        let x = random_data(n, d, 5);
+        let y: Vec<f64> = x.chunks(d).map(|r| f64::from(r[0].sin() + r[1])).collect();
+        let p = params(6, 2);
+        let a = fit(&x, d, &y, &p, 42).unwrap();
+        let b = fit(&x, d, &y, &p, 42).unwrap();
+        assert_eq!(a, b);
+        let c = fit(&x, d, &y, &p, 43).unwrap();
+        assert_ne!(a, c);
+        // Trees of one forest differ from each other.
+        assert_ne!(
+            &a.nodes[a.tree_range(0)][..10],
+            &a.nodes[a.tree_range(1)][..10]
+        );
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let f = pool.install(|| fit(&x, d, &y, &p, 42).unwrap());
+            assert_eq!(f, a, "{threads} threads");
+        }
+    }
+
+    #[test]
+    fn errors() {
+        let p = params(2, 2);
+        let x = [0.0f32, 1.0, 2.0, 3.0];
+        let y = [0.0, 1.0];
+        let cases: Vec<(Result<Forest, TreesError>, TreesError)> = vec![
+            (fit(&[], 2, &[], &p, 0), TreesError::Empty),
+            (fit(&x, 0, &y, &p, 0), TreesError::BadFeatureCount { d: 0 }),
+            (
+                fit(&vec![0.0; 65535 * 2], 65535, &y, &p, 0),
+                TreesError::BadFeatureCount { d: 65535 },
+            ),
+            (
+                fit(&x[..3], 2, &y, &p, 0),
+                TreesError::ShapeMismatch {
+                    x_len: 3,
+                    n: 2,
+                    d: 2,
+                },
+            ),
+            (
+                fit(&[0.0, 1.0, f32::NAN, 3.0], 2, &y, &p, 0),
+                TreesError::NonFiniteInput { row: 1, feature: 0 },
+            ),
+            (
+                fit(&[0.0, f32::INFINITY, 1.0, 3.0], 2, &y, &p, 0),
+                TreesError::NonFiniteInput { row: 0, feature: 1 },
+            ),
+            (
+                fit(&x, 2, &[0.0, f64::NAN], &p, 0),
+                TreesError::NonFiniteTarget { row: 1 },
+            ),
+            (
+                fit(&x, 2, &[1e39, 0.0], &p, 0),
+                TreesError::NonFiniteTarget { row: 0 },
+            ),
+            (fit(&x, 2, &y, &params(0, 2), 0), TreesError::NoTrees),
+            (
+                fit(&x, 2, &y, &params(2, 1), 0),
+                TreesError::NMinTooSmall { n_min: 1 },
+            ),
+            (
+                fit(&x, 2, &y, &ExtraTreesParams { k: Some(0), ..p }, 0),
+                TreesError::BadK { k: 0, d: 2 },
+            ),
+            (
+                fit(&x, 2, &y, &ExtraTreesParams { k: Some(3), ..p }, 0),
+                TreesError::BadK { k: 3, d: 2 },
+            ),
+            (
+                fit(&x, 2, &y, &params(1 << 31, 2), 0),
+                TreesError::TooLarge {
+                    n_trees: 1 << 31,
+                    n: 2,
+                },
+            ),
+        ];
+        for (got, want) in cases {
+            let err = got.unwrap_err();
+            assert_eq!(err, want);
+            let msg = err.to_string();
+            assert!(
+                msg.starts_with("extra-trees: ") && !msg.contains('\n'),
+                "{msg}"
+            );
+        }
+    }
+
+    #[test]
+    fn generalises_on_smooth_function() {
+        let f = |r: &[f32]| f64::from(r[0]).sin() + f64::from(r[1]).powi(2);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let mut sample = |n: usize| -> (Vec<f32>, Vec<f64>) {
+            let x: Vec<f32> = (0..n * 2).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+            let y = x.chunks(2).map(f).collect();
+            (x, y)
+        };
+        let (x, y) = sample(2000);
+        let (xt, yt) = sample(1000);
+        let forest = fit(&x, 2, &y, &ExtraTreesParams::default(), 1).unwrap();
+        let pred = forest.predict_batch(&xt, 2);
+        let mse = pred
+            .iter()
+            .zip(&yt)
+            .map(|(&p, &t)| (f64::from(p) - t).powi(2))
+            .sum::<f64>()
+            / yt.len() as f64;
+        assert!(mse < 0.05, "test MSE {mse}");
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn predictions_within_target_range(
+            d in 1usize..4,
+            rows in prop::collection::vec(
+                (prop::collection::vec(-10i8..10, 3), -1.0e3f64..1.0e3), 1..40),
+            n_min in 2usize..5,
+            seed in any::<u64>(),
+            probe in prop::collection::vec(-12.0f32..12.0, 3),
+        ) {
+            let x: Vec<f32> = rows.iter().flat_map(|(r, _)| r[..d].iter().map(|&v| f32::from(v) * 0.5)).collect();
+            let y: Vec<f64> = rows.iter().map(|(_, t)| *t).collect();
+            let forest = fit(&x, d, &y, &params(5, n_min), seed).unwrap();
+            check_layout(&forest, d);
+            let lo = y.iter().cloned().fold(f64::INFINITY, f64::min) as f32;
+            let hi = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max) as f32;
+            for row in x.chunks(d).chain(std::iter::once(&probe[..d])) {
+                let p = forest.predict(row);
+                prop_assert!(lo <= p && p <= hi, "{p} not in [{lo}, {hi}]");
+            }
+            check_partition_reproduced(&forest, &x, d, &y);
+        }
+    }
+}
+
+#[cfg(test)]
+mod scratch {
+    use super::*;
+    use rand::Rng;
+    #[test]
+    #[ignore]
+    fn scratch_stats() {
+        let n = 80_000;
+        let d = 3;
+        let mut rng = ChaCha8Rng::seed_from_u64(2005);
+        let x: Vec<f32> = (0..n * d).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        let y: Vec<f64> = x
+            .chunks(d)
+            .map(|r| {
+                (3.0 * f64::from(r[0])).sin() + 0.5 * f64::from(r[1]).powi(2)
+                    - 0.3 * f64::from(r[0] * r[2])
+            })
+            .collect();
+        let n_min: usize = std::env::var("NMIN")
+            .map(|v| v.parse().unwrap())
+            .unwrap_or(2);
+        let p = ExtraTreesParams {
+            n_trees: 10,
+            n_min,
+            ..Default::default()
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let mut el = std::time::Duration::MAX;
+        let mut f = Forest::default();
+        for _ in 0..5 {
+            let t0 = std::time::Instant::now();
+            f = pool.install(|| fit(&x, d, &y, &p, 1).unwrap());
+            el = el.min(t0.elapsed());
+        }
+        // depth stats
+        let mut total_depth = 0usize;
+        for (i, row) in x.chunks(d).enumerate() {
+            let _ = i;
+            let mut j = f.roots[0] as usize;
+            let mut dep = 0;
+            loop {
+                let nd = f.nodes[j];
+                if nd.is_leaf() {
+                    break;
+                }
+                dep += 1;
+                j = if row[nd.feature as usize] < nd.value {
+                    j + 1
+                } else {
+                    nd.right as usize
+                };
+            }
+            total_depth += dep;
+        }
+        eprintln!(
+            "1 thread, 10 trees: {:?} per tree; nodes/tree {}; mean depth {}",
+            el / 10,
+            f.nodes.len() / 10,
+            total_depth as f64 / n as f64
+        );
+    }
+}
