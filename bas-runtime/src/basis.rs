@@ -506,16 +506,58 @@ impl Basis<'_> {
                 }
             }
             _ => {
-                let nf = self.features();
-                out.iter_mut().for_each(|o| *o = 0.0);
-                let mut j = 0usize;
-                self.for_each_feature(z, kernel, |phi| {
-                    for (b, o) in out.iter_mut().enumerate() {
-                        *o += weights.get(b * nf + j) * phi;
-                    }
-                    j += 1;
-                });
+                let mut acc = LinearValues::new(out, weights, self.features());
+                self.for_each_feature(z, kernel, |phi| acc.push(phi));
             }
         }
     }
+}
+
+/// Accumulates every block's value of a linear basis, one feature at a time.
+///
+/// This is the runtime's only dot product: [`Basis::values`] feeds it features as it
+/// computes them, and the trainer feeds it cached features, so both get the same bits.
+pub struct LinearValues<'o, 'w> {
+    out: &'o mut [f32],
+    weights: F32s<'w>,
+    features: usize,
+    j: usize,
+}
+
+impl<'o, 'w> LinearValues<'o, 'w> {
+    /// Starts an accumulation of `out.len()` blocks of `features` weights each.
+    #[inline]
+    pub fn new(out: &'o mut [f32], weights: F32s<'w>, features: usize) -> Self {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        LinearValues {
+            out,
+            weights,
+            features,
+            j: 0,
+        }
+    }
+
+    /// Adds the next feature's contribution to every block.
+    #[inline]
+    pub fn push(&mut self, phi: f32) {
+        for (b, o) in self.out.iter_mut().enumerate() {
+            *o += self.weights.get(b * self.features + self.j) * phi;
+        }
+        self.j += 1;
+    }
+}
+
+/// The allowed index with the largest value (ties go to the lowest index), and that
+/// value; `(0, -inf)` when nothing is allowed. The greedy rule of every controller.
+#[inline]
+pub fn argmax(values: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
+    let mut best = (0usize, f32::NEG_INFINITY);
+    let mut found = false;
+    for (b, &v) in values.iter().enumerate() {
+        if allowed(b) && (!found || v > best.1) {
+            best = (b, v);
+            found = true;
+        }
+    }
+    best
 }

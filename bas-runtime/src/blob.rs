@@ -265,16 +265,10 @@ impl<'a> Policy<'a> {
     #[inline]
     pub fn greedy(&self, z: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
         let mut values = [0f32; MAX_BLOCKS];
-        self.block_values(z, &mut values);
-        let mut best = (0usize, f32::NEG_INFINITY);
-        let mut found = false;
-        for (b, &v) in values.iter().enumerate().take(self.blocks) {
-            if allowed(b) && (!found || v > best.1) {
-                best = (b, v);
-                found = true;
-            }
-        }
-        best
+        let n = self.blocks.min(MAX_BLOCKS);
+        let values = values.get_mut(..n).unwrap_or(&mut []);
+        self.block_values(z, values);
+        crate::basis::argmax(values, allowed)
     }
 }
 

@@ -1,1 +1,22 @@
+//! Host trainer for Binary Action Search policies.
+//!
+//! Collects transition samples from `firmware-sim`'s plants (or reads them from CSV),
+//! expands them into the binary samples of section 3.2, learns with LSPI or FQI
+//! (least squares or Extra-Trees) on features computed by `bas-runtime` itself, and
+//! exports versioned policy blobs.
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod atomic;
+pub mod dataset;
+pub mod error;
+pub mod expand;
+pub mod fqi;
+pub mod lspi;
+pub mod presets;
+pub mod samples;
+pub mod train;
 pub mod trees;
+
+pub use error::{Result, TrainError};
+pub use train::{train, train_random, Algo, TrainConfig, Trained};

@@ -58,8 +58,11 @@ impl Default for ExtraTreesParams {
 /// For a leaf `right` is 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Node {
+    /// Feature index compared by a split, or [`LEAF`].
     pub feature: u16,
+    /// Threshold of a split, prediction of a leaf.
     pub value: f32,
+    /// Absolute index of a split's right child; 0 for a leaf.
     pub right: u32,
 }
 
@@ -73,6 +76,7 @@ impl Node {
 /// A fitted forest: all trees' nodes concatenated in tree order.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Forest {
+    /// Nodes of all trees, each tree in pre-order, trees in order.
     pub nodes: Vec<Node>,
     /// `roots[t]` = index of tree t's first node; tree t spans `roots[t]..roots[t+1]`
     /// (or `..nodes.len()` for the last tree).
@@ -143,21 +147,52 @@ pub enum TreesError {
     /// No samples (`y` is empty).
     Empty,
     /// `d` is 0 or above [`MAX_FEATURES`].
-    BadFeatureCount { d: usize },
+    BadFeatureCount {
+        /// The feature count given.
+        d: usize,
+    },
     /// `x.len()` differs from `y.len() * d`.
-    ShapeMismatch { x_len: usize, n: usize, d: usize },
+    ShapeMismatch {
+        /// `x.len()`.
+        x_len: usize,
+        /// `y.len()`.
+        n: usize,
+        /// Features per row.
+        d: usize,
+    },
     /// An input is NaN or infinite.
-    NonFiniteInput { row: usize, feature: usize },
+    NonFiniteInput {
+        /// Row of the first offending value.
+        row: usize,
+        /// Its feature.
+        feature: usize,
+    },
     /// A target is NaN, infinite, or too large to be stored as a finite `f32`.
-    NonFiniteTarget { row: usize },
+    NonFiniteTarget {
+        /// Row of the first offending target.
+        row: usize,
+    },
     /// `n_trees == 0`.
     NoTrees,
     /// `n_min < 2`.
-    NMinTooSmall { n_min: usize },
+    NMinTooSmall {
+        /// The `n_min` given.
+        n_min: usize,
+    },
     /// `k` is `Some(0)` or larger than `d`.
-    BadK { k: usize, d: usize },
+    BadK {
+        /// The `k` given.
+        k: usize,
+        /// Features per row.
+        d: usize,
+    },
     /// The forest could need more nodes than a `u32` index can address.
-    TooLarge { n_trees: usize, n: usize },
+    TooLarge {
+        /// The `n_trees` given.
+        n_trees: usize,
+        /// Number of samples.
+        n: usize,
+    },
 }
 
 impl fmt::Display for TreesError {
@@ -249,7 +284,10 @@ pub fn fit(
             feature: i % d,
         });
     }
-    if let Some(row) = y.iter().position(|v| !(v.abs() <= f64::from(f32::MAX))) {
+    if let Some(row) = y
+        .iter()
+        .position(|v| !v.is_finite() || v.abs() > f64::from(f32::MAX))
+    {
         return Err(TreesError::NonFiniteTarget { row });
     }
 
@@ -276,7 +314,15 @@ pub fn fit(
             |ws, t| {
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
                 rng.set_stream(t as u64);
-                build_tree(&data, ws, &mut rng)
+                match d {
+                    1 => build_tree::<1>(&data, ws, &mut rng),
+                    2 => build_tree::<2>(&data, ws, &mut rng),
+                    3 => build_tree::<3>(&data, ws, &mut rng),
+                    4 => build_tree::<4>(&data, ws, &mut rng),
+                    5 => build_tree::<5>(&data, ws, &mut rng),
+                    6 => build_tree::<6>(&data, ws, &mut rng),
+                    _ => build_tree::<0>(&data, ws, &mut rng),
+                }
             },
         )
         .collect();
@@ -363,15 +409,38 @@ fn leaf_node(mean: f64) -> Node {
     }
 }
 
-/// Builds one tree; `right` indices are relative to the tree's first node.
-fn build_tree(data: &Data<'_>, ws: &mut Workspace, rng: &mut ChaCha8Rng) -> Vec<Node> {
-    let Data { n, d, k, n_min, .. } = *data;
+/// Nodes with at most this many samples take the fused row-wise path ([`split_small`]):
+/// a few short loops instead of several column passes each, whose loop-exit mispredictions
+/// and set-up would dominate on tiny ranges.
+const SMALL: usize = 48;
+
+/// What to do with a node.
+enum Decision {
+    Leaf(f64),
+    /// Split on `feature` at `threshold`, with `n_left` samples going left.
+    Split {
+        feature: usize,
+        threshold: f32,
+        n_left: usize,
+    },
+}
+
+/// Builds one tree; `right` indices are relative to the tree's first node. `D` is the number of
+/// features when known at compile time (so per-feature loops unroll), or 0 for any `d`.
+fn build_tree<const D: usize>(
+    data: &Data<'_>,
+    ws: &mut Workspace,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Node> {
+    let Data { n, d, n_min, .. } = *data;
+    debug_assert!(D == 0 || D == d);
+    let d = if D == 0 { d } else { D };
     ws.bufs[0].cols.copy_from_slice(data.cols);
     ws.bufs[0].y.copy_from_slice(data.y);
     for (i, f) in ws.feats.iter_mut().enumerate() {
         *f = i;
     }
-    let mut nodes: Vec<Node> = Vec::with_capacity((2 * n / n_min).max(1));
+    let mut nodes: Vec<Node> = Vec::with_capacity((2 * n).div_ceil(n_min - 1).min(2 * n - 1));
     ws.stack.clear();
     ws.stack.push(Task {
         start: 0,
@@ -398,68 +467,30 @@ fn build_tree(data: &Data<'_>, ws: &mut Workspace, rng: &mut ChaCha8Rng) -> Vec<
         } else {
             (&second[0], &mut first[0])
         };
-        if len == 1 {
-            nodes.push(leaf_node(src.y[start]));
-            continue;
-        }
-        let ys = &src.y[start..end];
-        let (sum, y_min, y_max) = sum_min_max_f64(ys);
-        if len < n_min || y_min == y_max {
-            nodes.push(leaf_node(sum / len as f64));
-            continue;
-        }
-
-        // Best of up to K random splits on inputs that are not constant in S. The score is
-        // the between-group sum of squares times len, (len * sum_left - n_left * sum)^2 /
-        // (n_left * n_right); divided by len^2 times the node's total sum of squares it would
-        // be the relative variance reduction, a factor common to all candidates. Scores are
-        // compared by cross-multiplication (no division per candidate).
-        let mut best: Option<(f64, f64, usize, f32, usize)> = None;
-        let mut found = 0;
-        for j in 0..d {
-            if found == k {
-                break;
-            }
-            let f = if k == d {
-                j
-            } else {
-                let r = rng.random_range(j..d);
-                ws.feats.swap(j, r);
-                ws.feats[j]
-            };
-            let col = &src.cols[f * n + start..f * n + end];
-            let (lo, hi) = if len == 2 {
-                (col[0].min(col[1]), col[0].max(col[1]))
-            } else {
-                min_max_f32(col)
-            };
-            if !(hi > lo) {
+        let decision = if len == 1 {
+            Decision::Leaf(src.y[start])
+        } else if D > 0 && len <= SMALL {
+            split_small::<D>(data, src, &mut ws.feats, start, end, rng)
+        } else {
+            split_large(data, src, &mut ws.feats, start, end, rng)
+        };
+        let (f, t, n_left) = match decision {
+            Decision::Leaf(mean) => {
+                nodes.push(leaf_node(mean));
                 continue;
             }
-            found += 1;
-            let t = draw_threshold(lo, hi, rng);
-            if len == 2 {
-                // Every split of two samples is the same one-versus-one partition, so all
-                // candidates tie: the first one wins, as it would with exact scores.
-                best = Some((1.0, 1.0, f, t, 1));
-                break;
-            }
-            let (n_left, sum_left) = left_stats(col, ys, t);
-            debug_assert!(n_left > 0 && n_left < len);
-            let c = len as f64 * sum_left - n_left as f64 * sum;
-            let num = c * c;
-            let den = n_left as f64 * (len - n_left) as f64;
-            if best.is_none_or(|(bn, bd, ..)| num * bd > bn * den) {
-                best = Some((num, den, f, t, n_left));
-            }
-        }
-        let Some((_, _, f, t, n_left)) = best else {
-            nodes.push(leaf_node(sum / len as f64));
-            continue;
+            Decision::Split {
+                feature,
+                threshold,
+                n_left,
+            } => (feature, threshold, n_left),
         };
-
         let mid = start + n_left;
-        scatter(src, dst, &mut ws.slots, n, d, start, end, mid, f, t);
+        if D > 0 && len <= SMALL {
+            scatter_small::<D>(src, dst, n, d, start, end, mid, f, t);
+        } else {
+            scatter(src, dst, &mut ws.slots, n, d, start, end, mid, f, t);
+        }
         nodes.push(Node {
             feature: f as u16,
             value: t,
@@ -481,6 +512,160 @@ fn build_tree(data: &Data<'_>, ws: &mut Workspace, rng: &mut ChaCha8Rng) -> Vec<
     nodes
 }
 
+/// Feature of the `j`-th candidate draw: in order when all features are candidates, else a
+/// lazy Fisher-Yates shuffle of `feats` (uniform `K`-subset, without replacement).
+#[inline(always)]
+fn draw_feature(feats: &mut [usize], j: usize, k: usize, rng: &mut ChaCha8Rng) -> usize {
+    let d = feats.len();
+    if k == d {
+        j
+    } else {
+        let r = rng.random_range(j..d);
+        feats.swap(j, r);
+        feats[j]
+    }
+}
+
+/// Split score: the between-group sum of squares times `len`,
+/// `(len * sum_left - n_left * sum)^2 / (n_left * n_right)`, as (numerator, denominator).
+/// Divided by `len^2` times the node's total sum of squares it would be the relative variance
+/// reduction, a factor common to all candidates of a node. Scores are compared by
+/// cross-multiplication, without a division per candidate.
+#[inline(always)]
+fn score(len: usize, sum: f64, n_left: usize, sum_left: f64) -> (f64, f64) {
+    let c = len as f64 * sum_left - n_left as f64 * sum;
+    (c * c, n_left as f64 * (len - n_left) as f64)
+}
+
+/// Node decision for a large range: vectorised column passes, candidates drawn lazily.
+fn split_large(
+    data: &Data<'_>,
+    src: &Buf,
+    feats: &mut [usize],
+    start: usize,
+    end: usize,
+    rng: &mut ChaCha8Rng,
+) -> Decision {
+    let Data { n, d, k, n_min, .. } = *data;
+    let len = end - start;
+    let ys = &src.y[start..end];
+    let (sum, y_min, y_max) = sum_min_max_f64(ys);
+    if len < n_min || y_min == y_max {
+        return Decision::Leaf(sum / len as f64);
+    }
+    let mut best: Option<(f64, f64, usize, f32, usize)> = None;
+    let mut found = 0;
+    for j in 0..d {
+        if found == k {
+            break;
+        }
+        let f = draw_feature(feats, j, k, rng);
+        let col = &src.cols[f * n + start..f * n + end];
+        let (lo, hi) = min_max_f32(col);
+        if hi <= lo {
+            continue;
+        }
+        found += 1;
+        let t = draw_threshold(lo, hi, rng);
+        let (n_left, sum_left) = left_stats(col, ys, t);
+        debug_assert!(n_left > 0 && n_left < len);
+        let (num, den) = score(len, sum, n_left, sum_left);
+        if best.is_none_or(|(bn, bd, ..)| num * bd > bn * den) {
+            best = Some((num, den, f, t, n_left));
+        }
+    }
+    match best {
+        None => Decision::Leaf(sum / len as f64),
+        Some((_, _, feature, threshold, n_left)) => Decision::Split {
+            feature,
+            threshold,
+            n_left,
+        },
+    }
+}
+
+/// Node decision for a small range (2..=SMALL samples) when `D` (> 0) features are known at
+/// compile time: one fused pass for the statistics of all features (accumulators in
+/// registers), then one short vectorised pass per candidate.
+fn split_small<const D: usize>(
+    data: &Data<'_>,
+    src: &Buf,
+    feats: &mut [usize],
+    start: usize,
+    end: usize,
+    rng: &mut ChaCha8Rng,
+) -> Decision {
+    let Data { n, k, n_min, .. } = *data;
+    let len = end - start;
+    let ys = &src.y[start..end];
+    let all: [&[f32]; D] = std::array::from_fn(|g| &src.cols[g * n + start..g * n + end]);
+    let mut lo: [f32; D] = std::array::from_fn(|g| all[g][0]);
+    let mut hi = lo;
+    let (mut sum, mut y_min, mut y_max) = (0.0f64, ys[0], ys[0]);
+    for (i, &y) in ys.iter().enumerate() {
+        sum += y;
+        y_min = y_min.min(y);
+        y_max = y_max.max(y);
+        for g in 0..D {
+            let v = all[g][i];
+            lo[g] = lo[g].min(v);
+            hi[g] = hi[g].max(v);
+        }
+    }
+    if len < n_min || y_min == y_max {
+        return Decision::Leaf(sum / len as f64);
+    }
+    // Unused candidate slots keep threshold -inf: nothing goes left, and they are skipped.
+    let mut cand_f = [0usize; D];
+    let mut cand_t = [f32::NEG_INFINITY; D];
+    let mut found = 0;
+    for j in 0..D {
+        if found == k {
+            break;
+        }
+        let f = draw_feature(feats, j, k, rng);
+        if hi[f] <= lo[f] {
+            continue;
+        }
+        let t = draw_threshold(lo[f], hi[f], rng);
+        if len == 2 {
+            // Every split of two samples is the same one-versus-one partition, so all
+            // candidates tie: the first one wins, as it would with exact scores.
+            return Decision::Split {
+                feature: f,
+                threshold: t,
+                n_left: 1,
+            };
+        }
+        cand_f[found] = f;
+        cand_t[found] = t;
+        found += 1;
+    }
+    if found == 0 {
+        return Decision::Leaf(sum / len as f64);
+    }
+    let mut cnt = [0usize; D];
+    let mut sums = [0.0f64; D];
+    for c in 0..found {
+        let col = &src.cols[cand_f[c] * n + start..cand_f[c] * n + end];
+        (cnt[c], sums[c]) = left_stats(col, ys, cand_t[c]);
+    }
+    let mut best = 0;
+    let (mut bn, mut bd) = score(len, sum, cnt[0], sums[0]);
+    for c in 1..found {
+        let (num, den) = score(len, sum, cnt[c], sums[c]);
+        if num * bd > bn * den {
+            (best, bn, bd) = (c, num, den);
+        }
+    }
+    debug_assert!(cnt[best] > 0 && cnt[best] < len);
+    Decision::Split {
+        feature: cand_f[best],
+        threshold: cand_t[best],
+        n_left: cnt[best],
+    }
+}
+
 /// Smallest `f32` strictly greater than finite `v`.
 fn next_up(v: f32) -> f32 {
     if v == 0.0 {
@@ -494,7 +679,6 @@ fn next_up(v: f32) -> f32 {
 
 /// Uniform cut-point in `(lo, hi)`, rounded to an `f32` `t` with `lo < t <= hi`, so that
 /// `x < t` puts the minimum left and the maximum right: both children are non-empty.
-#[inline(never)]
 fn draw_threshold(lo: f32, hi: f32, rng: &mut ChaCha8Rng) -> f32 {
     let u: f64 = rng.random();
     let (lo64, hi64) = (f64::from(lo), f64::from(hi));
@@ -549,37 +733,69 @@ fn sum_min_max_f64(v: &[f64]) -> (f64, f64, f64) {
     (sum, mn, mx)
 }
 
+/// [`scatter`] for small ranges: one pass moving whole samples, no slot array.
+#[allow(clippy::too_many_arguments)]
+fn scatter_small<const D: usize>(
+    src: &Buf,
+    dst: &mut Buf,
+    n: usize,
+    d: usize,
+    start: usize,
+    end: usize,
+    mid: usize,
+    f: usize,
+    t: f32,
+) {
+    let d = if D == 0 { d } else { D };
+    let (mut l, mut r) = (start, mid);
+    for i in start..end {
+        let m = src.cols[f * n + i] < t;
+        let to = if m { l } else { r };
+        l += usize::from(m);
+        r += usize::from(!m);
+        dst.y[to] = src.y[i];
+        for g in 0..d {
+            dst.cols[g * n + to] = src.cols[g * n + i];
+        }
+    }
+    debug_assert!(l == mid && r == end);
+}
+
 /// All-ones when `m`, else zero.
 #[inline(always)]
 fn mask(m: bool) -> u64 {
     0u64.wrapping_sub(u64::from(m))
 }
 
-/// Count and target sum of the samples with `x < t` (branch-free: the comparisons are
-/// unpredictable).
-#[inline(never)]
+/// Count and target sum of the samples with `x < t`, four lanes at a time so that the masked
+/// sums vectorise: a scalar select here compiles to an unpredictable branch. The last partial
+/// group is padded with samples that go right (x = +inf) and add nothing (y = 0).
 fn left_stats(col: &[f32], ys: &[f64], t: f32) -> (usize, f64) {
     const L: usize = 4;
-    let mut cnt = [0usize; L];
-    let mut s = [0.0f64; L];
-    let xc = col.chunks_exact(L);
-    let yc = ys.chunks_exact(L);
-    let (xr, yr) = (xc.remainder(), yc.remainder());
-    for (xs, ys) in xc.zip(yc) {
+    #[inline(always)]
+    fn lanes(xs: &[f32], ys: &[f64], t: f32, cnt: &mut [usize; L], s: &mut [f64; L]) {
         for l in 0..L {
             let m = xs[l] < t;
             cnt[l] += usize::from(m);
             s[l] += f64::from_bits(ys[l].to_bits() & mask(m));
         }
     }
-    let mut n_left = cnt.iter().sum::<usize>();
-    let mut sum = (s[0] + s[1]) + (s[2] + s[3]);
-    for (&x, &y) in xr.iter().zip(yr) {
-        let m = x < t;
-        n_left += usize::from(m);
-        sum += f64::from_bits(y.to_bits() & mask(m));
+    let mut cnt = [0usize; L];
+    let mut s = [0.0f64; L];
+    let xc = col.chunks_exact(L);
+    let yc = ys.chunks_exact(L);
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (xs, ys) in xc.zip(yc) {
+        lanes(xs, ys, t, &mut cnt, &mut s);
     }
-    (n_left, sum)
+    if !xr.is_empty() {
+        let mut xs = [f32::INFINITY; L];
+        let mut yt = [0.0f64; L];
+        xs[..xr.len()].copy_from_slice(xr);
+        yt[..yr.len()].copy_from_slice(yr);
+        lanes(&xs, &yt, t, &mut cnt, &mut s);
+    }
+    (cnt.iter().sum(), (s[0] + s[1]) + (s[2] + s[3]))
 }
 
 /// Copies samples `start..end` (all columns and targets together) from `src` to the same
@@ -587,7 +803,6 @@ fn left_stats(col: &[f32], ys: &[f64], t: f32) -> (usize, f64) {
 /// `mid..end`, keeping their order. `mid - start` must be the number of samples going left.
 /// `slots` is scratch of at least `end - start` entries.
 #[allow(clippy::too_many_arguments)]
-#[inline(never)]
 fn scatter(
     src: &Buf,
     dst: &mut Buf,
@@ -712,6 +927,27 @@ mod test {
             let forest = fit(&x, d, &y, &p, 3).unwrap();
             check_layout(&forest, d);
             assert_eq!(forest.n_trees(), 5);
+        }
+    }
+
+    #[test]
+    fn many_features_use_the_generic_path() {
+        // d > 6 is built without compile-time feature count (no small-node fast path).
+        let (n, d) = (400, 9);
+        let x = random_data(n, d, 12);
+        let y: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        for k in [None, Some(3)] {
+            let p = ExtraTreesParams {
+                n_trees: 3,
+                k,
+                n_min: 2,
+            };
+            let forest = fit(&x, d, &y, &p, 4).unwrap();
+            check_layout(&forest, d);
+            check_partition_reproduced(&forest, &x, d, &y);
+            for (row, &t) in x.chunks(d).zip(&y) {
+                assert_eq!(forest.predict(row), t as f32);
+            }
         }
     }
 
@@ -980,71 +1216,5 @@ mod test {
             }
             check_partition_reproduced(&forest, &x, d, &y);
         }
-    }
-}
-
-#[cfg(test)]
-mod scratch {
-    use super::*;
-    use rand::Rng;
-    #[test]
-    #[ignore]
-    fn scratch_stats() {
-        let n = 80_000;
-        let d = 3;
-        let mut rng = ChaCha8Rng::seed_from_u64(2005);
-        let x: Vec<f32> = (0..n * d).map(|_| rng.random_range(-1.0f32..1.0)).collect();
-        let y: Vec<f64> = x
-            .chunks(d)
-            .map(|r| {
-                (3.0 * f64::from(r[0])).sin() + 0.5 * f64::from(r[1]).powi(2)
-                    - 0.3 * f64::from(r[0] * r[2])
-            })
-            .collect();
-        let n_min: usize = std::env::var("NMIN")
-            .map(|v| v.parse().unwrap())
-            .unwrap_or(2);
-        let p = ExtraTreesParams {
-            n_trees: 10,
-            n_min,
-            ..Default::default()
-        };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let mut el = std::time::Duration::MAX;
-        let mut f = Forest::default();
-        for _ in 0..5 {
-            let t0 = std::time::Instant::now();
-            f = pool.install(|| fit(&x, d, &y, &p, 1).unwrap());
-            el = el.min(t0.elapsed());
-        }
-        // depth stats
-        let mut total_depth = 0usize;
-        for (i, row) in x.chunks(d).enumerate() {
-            let _ = i;
-            let mut j = f.roots[0] as usize;
-            let mut dep = 0;
-            loop {
-                let nd = f.nodes[j];
-                if nd.is_leaf() {
-                    break;
-                }
-                dep += 1;
-                j = if row[nd.feature as usize] < nd.value {
-                    j + 1
-                } else {
-                    nd.right as usize
-                };
-            }
-            total_depth += dep;
-        }
-        eprintln!(
-            "1 thread, 10 trees: {:?} per tree; nodes/tree {}; mean depth {}",
-            el / 10,
-            f.nodes.len() / 10,
-            total_depth as f64 / n as f64
-        );
     }
 }

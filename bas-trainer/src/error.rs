@@ -1,0 +1,60 @@
+//! The trainer's error type: one enum for everything the library and CLI can refuse.
+
+use std::path::PathBuf;
+
+/// Everything the trainer can refuse, each shown as one line.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrainError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        source: std::io::Error,
+    },
+    /// A CSV file is malformed.
+    #[error("{path}: line {line}, column {column}: {message}")]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number (the header is line 1).
+        line: u64,
+        /// 1-based column number, or the column's name.
+        column: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A sample set is empty or inconsistent.
+    #[error("samples: {0}")]
+    Samples(String),
+    /// A flag value is impossible.
+    #[error("{0}")]
+    Config(String),
+    /// The plant refused its configuration.
+    #[error(transparent)]
+    Plant(#[from] firmware_sim::plants::PlantError),
+    /// The runtime refused a policy (at export, or when reading a blob).
+    #[error("policy: {0}")]
+    Policy(#[from] bas_runtime::Error),
+    /// Extra-Trees refused its data.
+    #[error("extra-trees: {0}")]
+    Trees(#[from] crate::trees::TreesError),
+    /// Learning produced something unusable (NaN weights, ...).
+    #[error("learning failed: {0}")]
+    Learning(String),
+}
+
+impl TrainError {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        TrainError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// The trainer's result type.
+pub type Result<T, E = TrainError> = std::result::Result<T, E>;

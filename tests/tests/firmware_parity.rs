@@ -1,0 +1,1042 @@
+//! The Cortex-M4F firmware (`firmware/`) against the host runtime, bit for bit.
+//!
+//! `firmware_matches_host_bit_for_bit` builds the firmware for `thumbv7em-none-eabihf`,
+//! runs it on QEMU's `mps2-an386` (a Cortex-M4F), and replays every blob and state of
+//! `firmware/blobs/manifest.txt` through the host `bas-runtime`: every action's bits,
+//! every `bits` resolved, every query count and truncation flag must be equal. Without
+//! `qemu-system-arm` or the Rust target the test is skipped with a note, unless
+//! `BAS_REQUIRE_QEMU=1` (CI sets it after `tools/qemu/setup.sh`), when it fails.
+//!
+//! `firmware_instruction_counts` (ignored; run by `tools/qemu/bench.sh`) counts the
+//! instructions of every decision exactly with the TCG plugin `tools/qemu/insn_count.c`,
+//! measures flash, RAM and stack, and prints the tables of `BENCHMARKS.md` together with
+//! the cost model's predictions and a least-squares fit of its coefficients.
+//!
+//! `generated_firmware_blobs_are_current` checks that the committed blobs whose manifest
+//! origin is `generated` are what [`generated`] writes; `BAS_BLESS=1` rewrites them (and
+//! the state files). Blobs of any other origin (the trainer's) are only loaded.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use bas_runtime::basis::RbfKernel;
+use bas_runtime::{
+    ActionSpec, BasisSpec, Controller, ControllerSpec, CostModel, Decision, MathKernel, Policy,
+    PolicySpec, SimCounter, SkewSpec, TreeNodeSpec, UNLIMITED,
+};
+
+const TARGET: &str = "thumbv7em-none-eabihf";
+/// The emulator; `BAS_QEMU` overrides it.
+fn qemu() -> String {
+    std::env::var("BAS_QEMU").unwrap_or_else(|_| "qemu-system-arm".into())
+}
+const QEMU_TIMEOUT: Duration = Duration::from_secs(120);
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn firmware_dir() -> PathBuf {
+    root().join("firmware")
+}
+
+fn blobs_dir() -> PathBuf {
+    firmware_dir().join("blobs")
+}
+
+// ---------------------------------------------------------------------------------------
+// The manifest and the states: what both sides read.
+
+struct Entry {
+    name: String,
+    blob: Vec<u8>,
+    dim: usize,
+    states: Vec<Vec<f32>>,
+    origin: String,
+}
+
+fn read_states(path: &Path) -> Vec<Vec<f32>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .map(|l| l.split('#').next().unwrap_or("").trim())
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            l.split_whitespace()
+                .map(|t| t.parse::<f32>().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+fn manifest() -> Vec<Entry> {
+    let path = blobs_dir().join("manifest.txt");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut out = Vec::new();
+    for line in text.lines() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split_whitespace().collect();
+        assert!(f.len() >= 3, "manifest line `{line}`");
+        let blob = std::fs::read(blobs_dir().join(f[1])).unwrap();
+        let states = read_states(&blobs_dir().join(f[2]));
+        out.push(Entry {
+            name: f[0].to_string(),
+            blob,
+            dim: states[0].len(),
+            states,
+            origin: f.get(3).unwrap_or(&"").to_string(),
+        });
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------
+// Tools: skip or fail when QEMU or the target is missing.
+
+fn required() -> bool {
+    std::env::var("BAS_REQUIRE_QEMU").is_ok_and(|v| v == "1")
+}
+
+/// `Err(reason)` when the emulation tools are missing.
+fn tools_present() -> Result<(), String> {
+    let found = Command::new(qemu())
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+    if !found.is_ok_and(|s| s.success()) {
+        return Err(format!(
+            "`{}` not found (run tools/qemu/setup.sh: apt-get install qemu-system-arm)",
+            qemu()
+        ));
+    }
+    let sysroot = Command::new("rustc")
+        .args(["--print", "sysroot"])
+        .output()
+        .map_err(|e| format!("rustc: {e}"))?;
+    let sysroot = String::from_utf8_lossy(&sysroot.stdout).trim().to_string();
+    if !Path::new(&sysroot)
+        .join("lib/rustlib")
+        .join(TARGET)
+        .exists()
+    {
+        return Err(format!(
+            "Rust target {TARGET} not installed (rustup target add {TARGET})"
+        ));
+    }
+    Ok(())
+}
+
+/// `true` when the test should go on; prints the note or panics otherwise.
+fn ready(test: &str) -> bool {
+    match tools_present() {
+        Ok(()) => true,
+        Err(why) if required() => panic!("{test}: BAS_REQUIRE_QEMU=1 but {why}"),
+        Err(why) => {
+            eprintln!("note: {test} skipped: {why}; set BAS_REQUIRE_QEMU=1 to make this a failure");
+            false
+        }
+    }
+}
+
+/// Builds the firmware (release) and returns the ELF's path.
+fn build_firmware(features: &[&str]) -> PathBuf {
+    let dir = firmware_dir();
+    let target_dir = dir.join("target");
+    let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    cmd.current_dir(&dir)
+        .args(["build", "--release", "--target", TARGET])
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .env_remove("CARGO_BUILD_RUSTFLAGS");
+    // Features build into a directory of their own, so the builds do not evict each other.
+    let target_dir = if features.is_empty() {
+        target_dir
+    } else {
+        cmd.args(["--features", &features.join(",")]);
+        target_dir.join(features.join("-"))
+    };
+    cmd.env("CARGO_TARGET_DIR", &target_dir);
+    let out = cmd.output().expect("running cargo for the firmware");
+    if !out.status.success() {
+        panic!(
+            "firmware build failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let elf = target_dir.join(TARGET).join("release/bas-firmware");
+    assert!(elf.exists(), "{} missing after the build", elf.display());
+    elf
+}
+
+/// Runs the firmware on QEMU; returns (exit status, stdout, stderr).
+fn run_qemu(elf: &Path, extra: &[String]) -> (i32, String, String) {
+    let mut child = Command::new(qemu())
+        .args([
+            "-M",
+            "mps2-an386",
+            "-nographic",
+            "-monitor",
+            "none",
+            "-serial",
+            "none",
+        ])
+        .args(["-semihosting-config", "enable=on,target=native"])
+        .args(extra)
+        .arg("-kernel")
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting qemu");
+    let stdout = child.stdout.take().unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let out_t = std::thread::spawn(move || std::io::read_to_string(stdout).unwrap_or_default());
+    let err_t = std::thread::spawn(move || std::io::read_to_string(stderr).unwrap_or_default());
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if start.elapsed() > QEMU_TIMEOUT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("QEMU did not exit within {QEMU_TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    (
+        status.code().unwrap_or(-1),
+        out_t.join().unwrap(),
+        err_t.join().unwrap(),
+    )
+}
+
+// ---------------------------------------------------------------------------------------
+// The firmware's output.
+
+#[derive(Debug, PartialEq)]
+struct Line {
+    bits: u8,
+    queries: u32,
+    truncated: bool,
+    action: Vec<u32>,
+}
+
+impl Line {
+    fn of(d: &Decision) -> Line {
+        Line {
+            bits: d.bits,
+            queries: d.queries,
+            truncated: d.truncated,
+            action: d.action.iter().map(|a| a.to_bits()).collect(),
+        }
+    }
+}
+
+#[derive(Default)]
+struct Output {
+    /// (blob, state, mode) -> decision.
+    results: BTreeMap<(usize, usize, String), Line>,
+    /// Blob index -> (name, length).
+    blobs: BTreeMap<usize, (String, usize)>,
+    /// Blob index -> peak stack of decide in bytes.
+    stack: BTreeMap<usize, usize>,
+    /// (blob, state) of each unlimited decision, in the firmware's order.
+    order: Vec<(usize, usize)>,
+    done: Option<u32>,
+}
+
+fn parse(stdout: &str) -> Output {
+    let mut o = Output::default();
+    for line in stdout.lines() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        match f.first().copied() {
+            Some("R") => {
+                let (bi, si) = (f[1].parse().unwrap(), f[2].parse().unwrap());
+                let n: usize = f[7].parse().unwrap();
+                let action = f[8..8 + n]
+                    .iter()
+                    .map(|h| u32::from_str_radix(h, 16).unwrap())
+                    .collect();
+                if f[3] == "u" {
+                    o.order.push((bi, si));
+                }
+                o.results.insert(
+                    (bi, si, f[3].to_string()),
+                    Line {
+                        bits: f[4].parse().unwrap(),
+                        queries: f[5].parse().unwrap(),
+                        truncated: f[6] == "1",
+                        action,
+                    },
+                );
+            }
+            Some("B") => {
+                o.blobs.insert(
+                    f[1].parse().unwrap(),
+                    (f[2].to_string(), f[3].parse().unwrap()),
+                );
+            }
+            Some("S") => {
+                o.stack.insert(f[1].parse().unwrap(), f[2].parse().unwrap());
+            }
+            Some("DONE") => o.done = Some(f[1].parse().unwrap()),
+            _ => {}
+        }
+    }
+    o
+}
+
+/// What the host runtime decides for every entry, in the firmware's order.
+fn host_results(entries: &[Entry]) -> BTreeMap<(usize, usize, String), Line> {
+    let mut out = BTreeMap::new();
+    for (bi, e) in entries.iter().enumerate() {
+        let policy = Policy::new_checked(&e.blob)
+            .unwrap_or_else(|err| panic!("{}: host cannot load: {err}", e.name));
+        let mut ctl = Controller::new(policy);
+        for (si, s) in e.states.iter().enumerate() {
+            let d = ctl.decide(s, UNLIMITED, &mut SimCounter::new()).unwrap();
+            out.insert((bi, si, "u".to_string()), Line::of(&d));
+            let budget = ctl.budget_for(3);
+            let d = ctl.decide(s, budget, &mut SimCounter::new()).unwrap();
+            out.insert((bi, si, "b3".to_string()), Line::of(&d));
+        }
+    }
+    out
+}
+
+#[test]
+fn firmware_matches_host_bit_for_bit() {
+    if !ready("firmware_matches_host_bit_for_bit") {
+        return;
+    }
+    let entries = manifest();
+    let elf = build_firmware(&[]);
+    let (code, stdout, stderr) = run_qemu(&elf, &[]);
+    assert_eq!(
+        code, 0,
+        "firmware exited with {code}\nstdout:\n{stdout}\nstderr:\n{stderr}"
+    );
+    let fw = parse(&stdout);
+    let host = host_results(&entries);
+    assert_eq!(fw.blobs.len(), entries.len(), "blobs loaded:\n{stdout}");
+    for (bi, e) in entries.iter().enumerate() {
+        assert_eq!(fw.blobs[&bi], (e.name.clone(), e.blob.len()));
+    }
+    let mut diffs = Vec::new();
+    for (key, want) in &host {
+        match fw.results.get(key) {
+            Some(got) if got == want => {}
+            got => diffs.push(format!(
+                "{} state {} ({}): firmware {got:?}, host {want:?}",
+                entries[key.0].name, key.1, key.2
+            )),
+        }
+    }
+    assert_eq!(fw.results.len(), host.len(), "decision count");
+    assert_eq!(fw.done, Some(host.len() as u32));
+    assert!(
+        diffs.is_empty(),
+        "{} of {} decisions differ:\n{}",
+        diffs.len(),
+        host.len(),
+        diffs.join("\n")
+    );
+    eprintln!(
+        "firmware parity: {} decisions over {} blobs equal bit for bit",
+        host.len(),
+        entries.len()
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// The generated blobs and states.
+
+/// A deterministic generator (SplitMix64).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in `[lo, hi)`, rounded to 3 decimals so the files read well.
+    fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        let u = (self.next() >> 40) as f32 / (1u64 << 24) as f32;
+        ((lo + (hi - lo) * u) * 1000.0).round() / 1000.0
+    }
+}
+
+fn linear(lo: f32, hi: f32, bits: u8) -> ActionSpec {
+    ActionSpec {
+        lo,
+        hi,
+        bits,
+        skew: SkewSpec::Linear,
+    }
+}
+
+fn weights(seed: u64, n: usize) -> Vec<f32> {
+    let mut r = Rng(seed);
+    (0..n).map(|_| r.uniform(-1.0, 1.0)).collect()
+}
+
+/// The paper's pendulum architecture: a 3x3(x3) grid of the distance kernel plus a
+/// constant, over (theta, omega[, force]).
+fn pendulum(bits: u8, kernel: MathKernel, controller: ControllerSpec, seed: u64) -> PolicySpec {
+    let with_action = !matches!(controller, ControllerSpec::Discrete { .. });
+    let inputs = if with_action { 3 } else { 2 };
+    let features = 1 + 3usize.pow(inputs as u32);
+    let blocks = match &controller {
+        ControllerSpec::Bas | ControllerSpec::Aam { .. } => 2,
+        ControllerSpec::Discrete { actions } => actions.len(),
+        ControllerSpec::Exhaustive { .. } => 1,
+    };
+    let mut normalise = vec![(0.0, std::f32::consts::FRAC_PI_2), (0.0, 2.0)];
+    if with_action {
+        normalise.push((0.0, 50.0));
+    }
+    PolicySpec {
+        domain: "pendulum".into(),
+        state_dim: 2,
+        discount: 0.95,
+        kernel,
+        actions: vec![linear(-50.0, 50.0, bits)],
+        normalise,
+        basis: BasisSpec::Rbf {
+            constant: true,
+            kernel: RbfKernel::Distance,
+            sigma: 1.0,
+            levels: vec![vec![-1.0, 0.0, 1.0]; inputs],
+        },
+        controller,
+        weights: weights(seed, features * blocks),
+    }
+}
+
+/// The double integrator's BAS policy over the paper's 12 monomials of (p, v, a).
+fn double_integrator() -> PolicySpec {
+    // 1, p, v, a, p^2 a, v^2 a, a^2, pv, pa, va, a^2 p, a^2 v
+    let terms = vec![
+        vec![0, 0, 0],
+        vec![1, 0, 0],
+        vec![0, 1, 0],
+        vec![0, 0, 1],
+        vec![2, 0, 1],
+        vec![0, 2, 1],
+        vec![0, 0, 2],
+        vec![1, 1, 0],
+        vec![1, 0, 1],
+        vec![0, 1, 1],
+        vec![1, 0, 2],
+        vec![0, 1, 2],
+    ];
+    PolicySpec {
+        domain: "double-integrator".into(),
+        state_dim: 2,
+        discount: 0.98,
+        kernel: MathKernel::Exact,
+        actions: vec![linear(-1.0, 1.0, 8)],
+        normalise: vec![(0.0, 1.0); 3],
+        basis: BasisSpec::Poly { inputs: 3, terms },
+        controller: ControllerSpec::Bas,
+        weights: weights(7, 24),
+    }
+}
+
+/// A BAS tree ensemble over the car on the hill's (p, v, a): 10 trees per block, depth
+/// up to 9 splits, as extremely randomised trees would grow.
+fn car_trees() -> PolicySpec {
+    fn grow(r: &mut Rng, depth: u32, nodes: &mut Vec<TreeNodeSpec>) {
+        let split = depth < 3 || (depth < 9 && r.next() % 100 < 80);
+        if !split {
+            nodes.push(TreeNodeSpec {
+                feature: None,
+                value: r.uniform(-1.0, 1.0),
+                right: 0,
+            });
+            return;
+        }
+        let at = nodes.len();
+        nodes.push(TreeNodeSpec {
+            feature: Some((r.next() % 3) as u16),
+            value: r.uniform(-1.0, 1.0),
+            right: 0,
+        });
+        grow(r, depth + 1, nodes);
+        nodes[at].right = nodes.len() as u32;
+        grow(r, depth + 1, nodes);
+    }
+    let mut r = Rng(11);
+    let (mut roots, mut nodes) = (Vec::new(), Vec::new());
+    for _ in 0..2 * 10 {
+        roots.push(nodes.len() as u32);
+        grow(&mut r, 0, &mut nodes);
+    }
+    PolicySpec {
+        domain: "car-on-hill".into(),
+        state_dim: 2,
+        discount: 0.95,
+        kernel: MathKernel::Exact,
+        actions: vec![linear(-4.0, 4.0, 8)],
+        normalise: vec![(0.0, 1.0), (0.0, 2.0), (0.0, 4.0)],
+        basis: BasisSpec::Trees {
+            inputs: 3,
+            trees_per_block: 10,
+            roots,
+            nodes,
+        },
+        controller: ControllerSpec::Bas,
+        weights: vec![],
+    }
+}
+
+/// Every generated blob, by manifest name.
+fn generated() -> Vec<(String, PolicySpec)> {
+    let mut out = Vec::new();
+    for kernel in [MathKernel::Exact, MathKernel::Fast] {
+        for bits in [4u8, 8, 12, 16] {
+            out.push((
+                format!("pendulum-bas{bits}-{}", kernel.name()),
+                pendulum(bits, kernel, ControllerSpec::Bas, 1),
+            ));
+        }
+        out.push((
+            format!("pendulum-exhaustive256-{}", kernel.name()),
+            pendulum(8, kernel, ControllerSpec::Exhaustive { per_dim: 256 }, 2),
+        ));
+    }
+    out.push((
+        "pendulum-discrete3-exact".into(),
+        pendulum(
+            8,
+            MathKernel::Exact,
+            ControllerSpec::Discrete {
+                actions: vec![vec![-50.0], vec![0.0], vec![50.0]],
+            },
+            3,
+        ),
+    ));
+    out.push((
+        "pendulum-aam8-exact".into(),
+        pendulum(
+            8,
+            MathKernel::Exact,
+            ControllerSpec::Aam {
+                factor: 2.0,
+                initial_step: 4.0,
+                min_step: 1.0,
+                max_step: 64.0,
+            },
+            4,
+        ),
+    ));
+    out.push((
+        "double-integrator-poly-bas8-exact".into(),
+        double_integrator(),
+    ));
+    out.push(("car-trees-bas8".into(), car_trees()));
+    // Calibration variants, so that the cost model's coefficients can be told apart:
+    // Gaussian (no sqrt), coarser and finer grids, fewer monomials, more inputs.
+    for kernel in [MathKernel::Exact, MathKernel::Fast] {
+        let mut p = pendulum(8, kernel, ControllerSpec::Bas, 5);
+        if let BasisSpec::Rbf { kernel, .. } = &mut p.basis {
+            *kernel = RbfKernel::Gaussian;
+        }
+        out.push((format!("calib-gauss-bas8-{}", kernel.name()), p));
+    }
+    for levels in [2usize, 5] {
+        let mut p = pendulum(8, MathKernel::Exact, ControllerSpec::Bas, 6);
+        let grid: Vec<f32> = (0..levels)
+            .map(|i| -1.0 + 2.0 * i as f32 / (levels - 1) as f32)
+            .collect();
+        p.basis = BasisSpec::Rbf {
+            constant: true,
+            kernel: RbfKernel::Distance,
+            sigma: 1.0,
+            levels: vec![grid; 3],
+        };
+        p.weights = weights(6, 2 * (1 + levels.pow(3)));
+        out.push((format!("calib-grid{levels}-bas8-exact"), p));
+    }
+    let mut p = double_integrator();
+    if let BasisSpec::Poly { terms, .. } = &mut p.basis {
+        terms.truncate(4);
+    }
+    p.weights = weights(8, 8);
+    out.push(("calib-poly4-bas8-exact".into(), p));
+    // 4 state variables, 27 centres over 5 inputs (two inputs with a single level).
+    let mut p = pendulum(8, MathKernel::Exact, ControllerSpec::Bas, 9);
+    p.domain = "calibration".into();
+    p.state_dim = 4;
+    p.normalise = vec![(0.0, 1.0), (0.0, 1.0), (0.0, 1.0), (0.0, 1.0), (0.0, 50.0)];
+    p.basis = BasisSpec::Rbf {
+        constant: true,
+        kernel: RbfKernel::Distance,
+        sigma: 1.0,
+        levels: vec![
+            vec![-1.0, 0.0, 1.0],
+            vec![0.0],
+            vec![0.0],
+            vec![-1.0, 0.0, 1.0],
+            vec![-1.0, 0.0, 1.0],
+        ],
+    };
+    out.push(("calib-5in-bas8-exact".into(), p));
+    out
+}
+
+/// The generated state files: 32 states per domain, in the plants' usual ranges.
+fn generated_states() -> Vec<(&'static str, Vec<Vec<f32>>)> {
+    let make = |seed, lo: &[f32], hi: &[f32]| {
+        let mut r = Rng(seed);
+        let mut v: Vec<Vec<f32>> = vec![vec![0.0; lo.len()]];
+        while v.len() < 32 {
+            v.push(lo.iter().zip(hi).map(|(&l, &h)| r.uniform(l, h)).collect());
+        }
+        v
+    };
+    vec![
+        ("pendulum.states", make(100, &[-1.2, -3.0], &[1.2, 3.0])),
+        (
+            "double-integrator.states",
+            make(200, &[-1.0, -1.0], &[1.0, 1.0]),
+        ),
+        ("car-on-hill.states", make(300, &[-1.0, -2.0], &[1.0, 2.0])),
+        ("calibration4.states", make(400, &[-1.0; 4], &[1.0; 4])),
+    ]
+}
+
+#[test]
+fn generated_firmware_blobs_are_current() {
+    let bless = std::env::var_os("BAS_BLESS").is_some();
+    if bless {
+        for (file, states) in generated_states() {
+            let mut text = format!("# {file}: generated by tests/tests/firmware_parity.rs\n");
+            for s in states {
+                let row: Vec<String> = s.iter().map(|v| format!("{v:?}")).collect();
+                text.push_str(&row.join(" "));
+                text.push('\n');
+            }
+            std::fs::write(blobs_dir().join(file), text).unwrap();
+        }
+    }
+    let specs: BTreeMap<String, PolicySpec> = generated().into_iter().collect();
+    let manifest_text = std::fs::read_to_string(blobs_dir().join("manifest.txt")).unwrap();
+    let mut checked = 0;
+    for line in manifest_text.lines() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.len() < 4 || f[3] != "generated" {
+            continue;
+        }
+        let spec = specs
+            .get(f[0])
+            .unwrap_or_else(|| panic!("manifest says {} is generated; no generator has it", f[0]));
+        let fresh = spec.to_blob().unwrap();
+        let path = blobs_dir().join(f[1]);
+        if bless {
+            std::fs::write(&path, &fresh).unwrap();
+        }
+        let committed = std::fs::read(&path).unwrap();
+        assert!(
+            committed == fresh,
+            "{} differs from its generator: rerun with BAS_BLESS=1",
+            path.display()
+        );
+        checked += 1;
+    }
+    assert!(checked > 0, "no generated blobs in the manifest");
+    // Every blob in the manifest, generated or not, loads on the host.
+    for e in manifest() {
+        let p = Policy::new_checked(&e.blob).unwrap_or_else(|err| panic!("{}: {err}", e.name));
+        assert_eq!(
+            p.state_dim(),
+            e.dim,
+            "{}: state files and policy disagree",
+            e.name
+        );
+        assert!(!e.origin.is_empty() || !e.states.is_empty());
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Instruction counts, footprint and the cost model (a benchmark, not an assertion).
+
+/// The sections and symbols of an ELF32 little-endian file.
+struct Elf {
+    sections: Vec<(String, u32, u32)>, // name, addr, size
+    symbols: Vec<(String, u32, u32)>,  // name, value, size
+}
+
+fn read_elf(path: &Path) -> Elf {
+    let b = std::fs::read(path).unwrap();
+    let u16_at = |o: usize| u16::from_le_bytes([b[o], b[o + 1]]) as usize;
+    let u32_at = |o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
+    assert_eq!(&b[..4], b"\x7fELF");
+    assert_eq!(b[4], 1, "ELF32");
+    let shoff = u32_at(0x20) as usize;
+    let (shentsize, shnum, shstrndx) = (u16_at(0x2E), u16_at(0x30), u16_at(0x32));
+    let sh = |i: usize| shoff + i * shentsize;
+    let cstr = |o: usize| {
+        let end = b[o..].iter().position(|&c| c == 0).unwrap() + o;
+        String::from_utf8_lossy(&b[o..end]).to_string()
+    };
+    let shstr = u32_at(sh(shstrndx) + 16) as usize;
+    let mut sections = Vec::new();
+    let mut symbols = Vec::new();
+    for i in 0..shnum {
+        let h = sh(i);
+        let name = cstr(shstr + u32_at(h) as usize);
+        let (ty, addr, off, size, link) = (
+            u32_at(h + 4),
+            u32_at(h + 12),
+            u32_at(h + 16) as usize,
+            u32_at(h + 20),
+            u32_at(h + 24) as usize,
+        );
+        sections.push((name, addr, size));
+        if ty == 2 {
+            let strtab = u32_at(sh(link) + 16) as usize;
+            for s in (off..off + size as usize).step_by(16) {
+                let name = cstr(strtab + u32_at(s) as usize);
+                symbols.push((name, u32_at(s + 4), u32_at(s + 8)));
+            }
+        }
+    }
+    Elf { sections, symbols }
+}
+
+impl Elf {
+    fn section(&self, name: &str) -> u32 {
+        self.sections
+            .iter()
+            .filter(|s| s.0 == name)
+            .map(|s| s.2)
+            .sum()
+    }
+    fn symbol(&self, name: &str) -> u32 {
+        self.symbols
+            .iter()
+            .find(|s| s.0 == name)
+            .unwrap_or_else(|| panic!("symbol {name} not in the ELF"))
+            .1
+    }
+    fn flash(&self) -> u32 {
+        self.section(".vector_table") + self.section(".text") + self.section(".rodata")
+    }
+}
+
+fn build_plugin() -> PathBuf {
+    let src = root().join("tools/qemu/insn_count.c");
+    let out = firmware_dir().join("target/insn_count.so");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let st = Command::new(cc)
+        .args(["-shared", "-fPIC", "-O2", "-Wall", "-o"])
+        .arg(&out)
+        .arg(&src)
+        .status()
+        .expect("running the C compiler for the QEMU plugin");
+    assert!(st.success(), "building {} failed", src.display());
+    out
+}
+
+/// Coefficient names in `CostModel` order, and its values.
+const COEF: [&str; 13] = [
+    "decide",
+    "per_input",
+    "query",
+    "per_centre_input",
+    "exp_exact",
+    "exp_fast",
+    "sqrt_exact",
+    "sqrt_fast",
+    "per_term_factor",
+    "per_weight",
+    "per_tree_node",
+    "per_block",
+    "per_action",
+];
+
+fn coef_values(m: &CostModel) -> [f64; 13] {
+    [
+        m.decide,
+        m.per_input,
+        m.query,
+        m.per_centre_input,
+        m.exp_exact,
+        m.exp_fast,
+        m.sqrt_exact,
+        m.sqrt_fast,
+        m.per_term_factor,
+        m.per_weight,
+        m.per_tree_node,
+        m.per_block,
+        m.per_action,
+    ]
+    .map(f64::from)
+}
+
+/// The cost model's prediction for a full decision is linear in the coefficients: the
+/// multiplier of each, found by charging a model with that coefficient alone at 1.
+fn design_row(blob: &[u8], queries: u32) -> [f64; 13] {
+    let mut row = [0.0; 13];
+    for (i, r) in row.iter_mut().enumerate() {
+        let mut v = [0u32; 13];
+        v[i] = 1;
+        let m = CostModel {
+            decide: v[0],
+            per_input: v[1],
+            query: v[2],
+            per_centre_input: v[3],
+            exp_exact: v[4],
+            exp_fast: v[5],
+            sqrt_exact: v[6],
+            sqrt_fast: v[7],
+            per_term_factor: v[8],
+            per_weight: v[9],
+            per_tree_node: v[10],
+            per_block: v[11],
+            per_action: v[12],
+        };
+        let ctl = Controller::with_cost_model(Policy::new_checked(blob).unwrap(), m);
+        *r = f64::from(ctl.budget_for(queries));
+    }
+    row
+}
+
+/// Least squares pulled toward a prior: min |A x - y|^2 + lambda |x - x0|^2, with the
+/// rows weighted by 1 / y so each blob counts by its relative error.
+fn ridge(a: &[[f64; 13]], y: &[f64], x0: &[f64; 13], lambda: f64) -> [f64; 13] {
+    let n = 13;
+    let mut m = vec![vec![0.0; n + 1]; n];
+    for (row, &t) in a.iter().zip(y) {
+        let w = 1.0 / (t * t);
+        for i in 0..n {
+            for j in 0..n {
+                m[i][j] += w * row[i] * row[j];
+            }
+            m[i][n] += w * row[i] * t;
+        }
+    }
+    for i in 0..n {
+        m[i][i] += lambda;
+        m[i][n] += lambda * x0[i];
+    }
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))
+            .unwrap();
+        m.swap(c, p);
+        for r in 0..n {
+            if r != c {
+                let f = m[r][c] / m[c][c];
+                let pivot = m[c].clone();
+                for (a, b) in m[r].iter_mut().zip(&pivot).skip(c) {
+                    *a -= f * b;
+                }
+            }
+        }
+    }
+    let mut x = [0.0; 13];
+    for i in 0..n {
+        x[i] = (m[i][n] / m[i][i]).max(0.0);
+    }
+    x
+}
+
+#[test]
+#[ignore = "benchmark: run by tools/qemu/bench.sh"]
+fn firmware_instruction_counts() {
+    if !ready("firmware_instruction_counts") {
+        return;
+    }
+    let entries = manifest();
+    let elf_path = build_firmware(&[]);
+    let bare_path = build_firmware(&["no-decide"]);
+    let plugin = build_plugin();
+    let elf = read_elf(&elf_path);
+    let bare = read_elf(&bare_path);
+    let mark = elf.symbol("bas_mark") & !1;
+    let counts_path = firmware_dir().join("target/insn_counts.txt");
+    let arg = format!(
+        "{},addr={mark:#x},out={}",
+        plugin.display(),
+        counts_path.display()
+    );
+    let (code, stdout, stderr) = run_qemu(&elf_path, &["-plugin".into(), arg]);
+    assert_eq!(code, 0, "firmware failed:\n{stdout}\n{stderr}");
+    let fw = parse(&stdout);
+    let counts_text = std::fs::read_to_string(&counts_path).unwrap();
+    let mut intervals = Vec::new();
+    let mut total = 0u64;
+    for l in counts_text.lines() {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        match f[0] {
+            "I" => intervals.push(f[2].parse::<u64>().unwrap()),
+            "T" => total = f[1].parse().unwrap(),
+            _ => {}
+        }
+    }
+    // Interval 0 is the calibration pair: the cost of the markers themselves.
+    let overhead = intervals[0];
+    assert_eq!(
+        intervals.len() - 1,
+        fw.order.len(),
+        "one interval per decision"
+    );
+    let mut per_blob: BTreeMap<usize, Vec<u64>> = BTreeMap::new();
+    for (&(bi, _), &c) in fw.order.iter().zip(&intervals[1..]) {
+        per_blob.entry(bi).or_default().push(c - overhead);
+    }
+
+    println!("\nQEMU {} mps2-an386, plugin tools/qemu/insn_count.c; marker overhead {overhead} instructions subtracted; whole run {total} instructions\n",
+        String::from_utf8_lossy(&Command::new(qemu()).arg("--version").output().unwrap().stdout).lines().next().unwrap_or(""));
+    println!("| blob | bytes | queries | mean | min | max | per query | peak stack (B) |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    let mut means = BTreeMap::new();
+    let (mut rows, mut ys, mut names) = (Vec::new(), Vec::new(), Vec::new());
+    for (bi, e) in entries.iter().enumerate() {
+        let c = &per_blob[&bi];
+        let mean = c.iter().sum::<u64>() as f64 / c.len() as f64;
+        let q = fw.results[&(bi, 0, "u".to_string())].queries;
+        means.insert(e.name.clone(), mean);
+        println!(
+            "| {} | {} | {q} | {mean:.0} | {} | {} | {:.0} | {} |",
+            e.name,
+            e.blob.len(),
+            c.iter().min().unwrap(),
+            c.iter().max().unwrap(),
+            mean / f64::from(q),
+            fw.stack[&bi]
+        );
+        rows.push(design_row(&e.blob, q));
+        ys.push(mean);
+        names.push((e.name.clone(), q));
+    }
+    let get = |n: &str| means.get(n).copied().unwrap_or(f64::NAN);
+    println!("\nRatios:");
+    for k in ["exact", "fast"] {
+        let b8 = get(&format!("pendulum-bas8-{k}"));
+        println!(
+            "- {k}: 16 bits / 8 bits = {:.2}; exhaustive-256 / 8-bit BAS = {:.1}",
+            get(&format!("pendulum-bas16-{k}")) / b8,
+            get(&format!("pendulum-exhaustive256-{k}")) / b8
+        );
+    }
+
+    // Footprint.
+    println!("\nFootprint (bytes):");
+    let show = |name: &str, e: &Elf| {
+        println!(
+            "- {name}: .text {} .rodata {} .vector_table {} (flash {}); .data {} .bss {} .uninit {}",
+            e.section(".text"),
+            e.section(".rodata"),
+            e.section(".vector_table"),
+            e.flash(),
+            e.section(".data"),
+            e.section(".bss"),
+            e.section(".uninit")
+        )
+    };
+    show("firmware", &elf);
+    show("firmware without the runtime (feature no-decide)", &bare);
+    println!(
+        "- the runtime's share: .text {} .rodata {} (flash {})",
+        elf.section(".text") as i64 - bare.section(".text") as i64,
+        elf.section(".rodata") as i64 - bare.section(".rodata") as i64,
+        elf.flash() as i64 - bare.flash() as i64
+    );
+    let blobs: usize = entries.iter().map(|e| e.blob.len()).sum();
+    println!("- blobs embedded: {blobs} bytes in {} files", entries.len());
+    let mut rt: Vec<_> = elf
+        .symbols
+        .iter()
+        .filter(|s| s.2 > 0 && s.0.contains("bas_runtime"))
+        .collect();
+    rt.sort_by_key(|s| std::cmp::Reverse(s.2));
+    println!(
+        "- symbols of bas_runtime that survived inlining: {} bytes; largest: {}",
+        rt.iter().map(|s| s.2).sum::<u32>(),
+        rt.iter()
+            .take(6)
+            .map(|s| format!("{} {}", s.2, short(&s.0)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let mut libs = BTreeMap::<&str, u32>::new();
+    for s in &elf.symbols {
+        for lib in [
+            "libm",
+            "micromath",
+            "postcard",
+            "crc",
+            "compiler_builtins",
+            "core",
+        ] {
+            if s.0.contains(&format!("{}{lib}", lib.len())) {
+                *libs.entry(lib).or_default() += s.2;
+            }
+        }
+    }
+    println!("- other crates' surviving symbols: {libs:?}");
+
+    // Cost model.
+    let model = CostModel::CORTEX_M4F;
+    let x0 = coef_values(&model);
+    let fit = ridge(&rows, &ys, &x0, 1e-7);
+    println!("\n| blob | queries | CORTEX_M4F budget_for(full) | measured mean | model / measured | fitted | fitted / measured |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    for ((row, &y), (name, q)) in rows.iter().zip(&ys).zip(&names) {
+        let pred: f64 = row.iter().zip(&x0).map(|(a, b)| a * b).sum();
+        let fitted: f64 = row.iter().zip(&fit).map(|(a, b)| a * b).sum();
+        println!(
+            "| {name} | {q} | {pred:.0} | {y:.0} | {:.2} | {fitted:.0} | {:.2} |",
+            pred / y,
+            fitted / y
+        );
+    }
+    println!("\nFitted coefficients (instructions; ridge toward CORTEX_M4F, rows weighted by 1/measured):");
+    println!("| coefficient | CORTEX_M4F | fitted |");
+    println!("|---|---:|---:|");
+    for ((n, a), b) in COEF.iter().zip(&x0).zip(&fit) {
+        println!("| {n} | {a:.0} | {b:.0} |");
+    }
+    println!("\nEND-OF-BENCH");
+}
+
+fn short(sym: &str) -> String {
+    // _ZN11bas_runtime5basis3Rbf...E -> bas_runtime::basis::Rbf...
+    let mut out = Vec::new();
+    let mut s = sym.trim_start_matches("_ZN");
+    while let Some(n) = s
+        .find(|c: char| !c.is_ascii_digit())
+        .filter(|&i| i > 0)
+        .and_then(|i| s[..i].parse::<usize>().ok().map(|n| (i, n)))
+    {
+        let (i, n) = n;
+        if s.len() < i + n {
+            break;
+        }
+        out.push(&s[i..i + n]);
+        s = &s[i + n..];
+    }
+    out.retain(|p| !(p.starts_with('h') && p.len() == 17));
+    out.join("::")
+}
