@@ -147,7 +147,10 @@ impl<'a> Rbf<'a> {
     }
 
     fn centres(&self) -> usize {
-        self.counts().iter().map(|&c| c as usize).product()
+        // Saturating: an absurd grid must not wrap to a small count before `check`.
+        self.counts()
+            .iter()
+            .fold(1usize, |p, &c| p.saturating_mul(c as usize))
     }
 
     fn check(&self) -> Result<(), Error> {
@@ -162,7 +165,7 @@ impl<'a> Rbf<'a> {
         let centres = counts
             .iter()
             .fold(1usize, |p, &c| p.saturating_mul(c as usize));
-        if centres + usize::from(self.constant) > MAX_FEATURES {
+        if centres.saturating_add(usize::from(self.constant)) > MAX_FEATURES {
             return Err(Error::RbfGrid);
         }
         let levels: usize = counts.iter().map(|&c| c as usize).sum();

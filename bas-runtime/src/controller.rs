@@ -373,6 +373,8 @@ impl<'a> Controller<'a> {
         let sd = p.state_dim();
         let spaces = p.actions();
         let total = ControllerKind::candidates(per_dim, spaces.len());
+        // Loading guarantees per_dim >= 2; `max` lets the compiler see no division by zero.
+        let pd = u32::from(per_dim.max(2));
         let mut best: Option<([f32; MAX_ACTIONS], f32)> = None;
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
@@ -382,9 +384,9 @@ impl<'a> Controller<'a> {
             }
             let mut rest = idx;
             for (v, s) in a.iter_mut().zip(spaces) {
-                let k = rest % per_dim as u32;
-                rest /= per_dim as u32;
-                *v = s.value_of(k, per_dim as u32 - 1);
+                let k = rest % pd;
+                rest /= pd;
+                *v = s.value_of(k, pd - 1);
             }
             p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
             let (_, v) = p.greedy(z, |_| true);
@@ -535,19 +537,21 @@ pub fn query_cost(policy: &Policy<'_>, m: &CostModel) -> u32 {
         Basis::Rbf(r) => {
             let centres = features - u32::from(r.constant());
             let radial = match r.kernel() {
-                crate::basis::RbfKernel::Distance => exp + sqrt,
+                crate::basis::RbfKernel::Distance => exp.saturating_add(sqrt),
                 crate::basis::RbfKernel::Gaussian => exp,
             };
-            centres.saturating_mul(radial + m.per_centre_input * inputs)
+            centres.saturating_mul(radial.saturating_add(m.per_centre_input.saturating_mul(inputs)))
         }
         Basis::Poly(p) => {
             let factors: u32 = p.exponents().iter().map(|&e| e as u32).sum();
-            (factors + features).saturating_mul(m.per_term_factor)
+            factors
+                .saturating_add(features)
+                .saturating_mul(m.per_term_factor)
         }
         Basis::Trees(_) => policy.tree_depths().saturating_mul(m.per_tree_node),
     };
     m.query
-        .saturating_add(searched.saturating_mul(m.per_action + m.per_input))
+        .saturating_add(searched.saturating_mul(m.per_action.saturating_add(m.per_input)))
         .saturating_add(basis)
         .saturating_add(features.saturating_mul(blocks).saturating_mul(m.per_weight))
         .saturating_add(blocks.saturating_mul(m.per_block))

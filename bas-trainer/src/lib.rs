@@ -9,9 +9,11 @@
 
 pub mod atomic;
 pub mod dataset;
+pub mod demo;
 pub mod error;
 pub mod expand;
 pub mod fqi;
+pub mod inspect;
 pub mod lspi;
 pub mod presets;
 pub mod samples;

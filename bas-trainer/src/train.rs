@@ -246,9 +246,8 @@ pub fn train(
         transitions: samples.rows.len(),
         ..TrainReport::default()
     };
-    let spaces: Vec<ActionSpace<'_>>;
     let policy = t.policy();
-    spaces = policy.actions().to_vec();
+    let spaces: Vec<ActionSpace<'_>> = policy.actions().to_vec();
     let spec = match cfg.algo {
         Algo::Lspi | Algo::Fqi => {
             let data = match cfg.controller {

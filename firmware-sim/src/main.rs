@@ -121,7 +121,7 @@ fn main() -> ExitCode {
                     ExitCode::from(2)
                 }
                 _ => {
-                    eprintln!("error: {}", clap_one_line(&e));
+                    eprintln!("error: {}", firmware_sim::cli::clap_error_line(&e));
                     ExitCode::from(2)
                 }
             };
@@ -142,26 +142,6 @@ fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::from(e.exit_code() as u8)
         }
-    }
-}
-
-/// clap's message without its usage block, on one line.
-fn clap_one_line(e: &clap::Error) -> String {
-    let text = e.render().to_string();
-    // The first paragraph is the message (a list of missing arguments continues it on
-    // indented lines); the usage block follows a blank line.
-    let msg: Vec<&str> = text
-        .trim_start()
-        .lines()
-        .take_while(|l| !l.trim().is_empty())
-        .map(str::trim)
-        .collect();
-    let msg = msg.join(" ");
-    let msg = msg.strip_prefix("error:").unwrap_or(&msg).trim();
-    if msg.is_empty() {
-        "invalid arguments (see --help)".to_string()
-    } else {
-        format!("{msg} (see --help)")
     }
 }
 

@@ -15,13 +15,31 @@ impl Rng {
         z ^ (z >> 31)
     }
     pub fn below(&mut self, n: u64) -> u64 {
-        if n == 0 { 0 } else { self.next() % n }
+        if n == 0 {
+            0
+        } else {
+            self.next() % n
+        }
     }
 }
 
 pub const SPECIAL: [f32; 16] = [
-    f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MAX, f32::MIN, 0.0, -0.0,
-    f32::MIN_POSITIVE, 1.0e-45, -1.0e-45, 1.0, -1.0, 1.0e30, -1.0e30, 0.5, 3.0e38,
+    f32::NAN,
+    f32::INFINITY,
+    f32::NEG_INFINITY,
+    f32::MAX,
+    f32::MIN,
+    0.0,
+    -0.0,
+    f32::MIN_POSITIVE,
+    1.0e-45,
+    -1.0e-45,
+    1.0,
+    -1.0,
+    1.0e30,
+    -1.0e30,
+    0.5,
+    3.0e38,
 ];
 
 /// Calls `decide` `calls` times with states and budgets drawn from `r` (NaN, infinities,
@@ -71,7 +89,10 @@ pub fn drive(policy: Policy<'_>, r: &mut Rng, calls: usize) {
             Err(e) => {
                 let bad = state.len() != sd || state.iter().any(|x| !x.is_finite());
                 assert!(bad, "decide: {e:?} for a good state {state:?}");
-                assert!(matches!(e, Error::StateLength | Error::NonFiniteState), "{e:?}");
+                assert!(
+                    matches!(e, Error::StateLength | Error::NonFiniteState),
+                    "{e:?}"
+                );
                 continue;
             }
         };
@@ -86,13 +107,21 @@ pub fn drive(policy: Policy<'_>, r: &mut Rng, calls: usize) {
         }
         assert!(d.bits <= MAX_BITS);
         match kind {
-            ControllerKind::Bas => assert!(d.bits <= max_bits && d.queries == d.bits as u32, "{d:?}"),
+            ControllerKind::Bas => {
+                assert!(d.bits <= max_bits && d.queries == d.bits as u32, "{d:?}")
+            }
             ControllerKind::Aam { .. } => assert!(d.bits <= 1 && d.queries <= 1, "{d:?}"),
-            ControllerKind::Discrete { .. } => assert!(d.bits as u32 <= 1 + blocks.ilog2(), "{d:?}"),
+            ControllerKind::Discrete { .. } => {
+                assert!(d.bits as u32 <= 1 + blocks.ilog2(), "{d:?}")
+            }
             ControllerKind::Exhaustive { .. } => assert!(d.bits <= 20, "{d:?}"),
         }
         if budget != UNLIMITED {
-            assert!(clock.cycles() <= budget.max(ctl.decide_cycles()), "spent {} of {budget}", clock.cycles());
+            assert!(
+                clock.cycles() <= budget.max(ctl.decide_cycles()),
+                "spent {} of {budget}",
+                clock.cycles()
+            );
         }
         if !matches!(kind, ControllerKind::Aam { .. }) {
             let again = ctl.decide(&state, budget, &mut SimCounter::new());

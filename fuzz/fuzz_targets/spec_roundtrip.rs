@@ -29,11 +29,15 @@ fn spec(u: &mut Unstructured<'_>) -> Result<PolicySpec> {
         let bits = u.int_in_range(1u8..=24)?;
         let skew = match u.int_in_range(0u8..=2)? {
             0 => SkewSpec::Linear,
-            1 => SkewSpec::Power { exponent: u.int_in_range(1u8..=40)? as f32 / 10.0 },
+            1 => SkewSpec::Power {
+                exponent: u.int_in_range(1u8..=40)? as f32 / 10.0,
+            },
             _ => {
                 let k = u.int_in_range(2usize..=8)?;
                 SkewSpec::Table {
-                    knots: (0..k).map(|i| lo + (hi - lo) * (i as f32 / (k - 1) as f32).powi(2)).collect(),
+                    knots: (0..k)
+                        .map(|i| lo + (hi - lo) * (i as f32 / (k - 1) as f32).powi(2))
+                        .collect(),
                 }
             }
         };
@@ -45,11 +49,18 @@ fn spec(u: &mut Unstructured<'_>) -> Result<PolicySpec> {
             let m = u.int_in_range(1usize..=8)?;
             ControllerSpec::Discrete {
                 actions: (0..m)
-                    .map(|i| actions.iter().map(|a| a.lo + (a.hi - a.lo) * i as f32 / m as f32).collect())
+                    .map(|i| {
+                        actions
+                            .iter()
+                            .map(|a| a.lo + (a.hi - a.lo) * i as f32 / m as f32)
+                            .collect()
+                    })
                     .collect(),
             }
         }
-        2 => ControllerSpec::Exhaustive { per_dim: u.int_in_range(2u16..=(if n == 1 { 300 } else { 8 }))? },
+        2 => ControllerSpec::Exhaustive {
+            per_dim: u.int_in_range(2u16..=(if n == 1 { 300 } else { 8 }))?,
+        },
         _ => ControllerSpec::Aam {
             factor: 1.0 + u.int_in_range(1u8..=40)? as f32 / 10.0,
             initial_step: 2.0,
@@ -70,14 +81,27 @@ fn spec(u: &mut Unstructured<'_>) -> Result<PolicySpec> {
             let mut levels = Vec::new();
             let mut centres = 1usize;
             for _ in 0..inputs {
-                let c = if centres * 3 <= 256 { u.int_in_range(1usize..=3)? } else { 1 };
+                let c = if centres * 3 <= 256 {
+                    u.int_in_range(1usize..=3)?
+                } else {
+                    1
+                };
                 centres *= c;
                 levels.push((0..c).map(|k| k as f32 - 1.0).collect());
             }
             let constant = u.arbitrary()?;
-            let kernel = if u.arbitrary()? { RbfKernel::Distance } else { RbfKernel::Gaussian };
+            let kernel = if u.arbitrary()? {
+                RbfKernel::Distance
+            } else {
+                RbfKernel::Gaussian
+            };
             (
-                BasisSpec::Rbf { constant, kernel, sigma: u.int_in_range(1u8..=30)? as f32 / 10.0, levels },
+                BasisSpec::Rbf {
+                    constant,
+                    kernel,
+                    sigma: u.int_in_range(1u8..=30)? as f32 / 10.0,
+                    levels,
+                },
                 centres + usize::from(constant),
             )
         }
@@ -91,7 +115,13 @@ fn spec(u: &mut Unstructured<'_>) -> Result<PolicySpec> {
                 }
                 terms.push(row);
             }
-            (BasisSpec::Poly { inputs: inputs as u8, terms }, t)
+            (
+                BasisSpec::Poly {
+                    inputs: inputs as u8,
+                    terms,
+                },
+                t,
+            )
         }
         _ => {
             let tpb = u.int_in_range(1u16..=3)?;
@@ -99,21 +129,42 @@ fn spec(u: &mut Unstructured<'_>) -> Result<PolicySpec> {
             for _ in 0..blocks * tpb as usize {
                 roots.push(nodes.len() as u32);
                 // A random complete tree, built recursively in pre-order.
-                fn grow(u: &mut Unstructured<'_>, nodes: &mut Vec<TreeNodeSpec>, inputs: usize, depth: u32) -> Result<()> {
+                fn grow(
+                    u: &mut Unstructured<'_>,
+                    nodes: &mut Vec<TreeNodeSpec>,
+                    inputs: usize,
+                    depth: u32,
+                ) -> Result<()> {
                     if depth >= 6 || !u.arbitrary::<bool>()? {
-                        nodes.push(TreeNodeSpec { feature: None, value: float(u)?, right: 0 });
+                        nodes.push(TreeNodeSpec {
+                            feature: None,
+                            value: float(u)?,
+                            right: 0,
+                        });
                         return Ok(());
                     }
                     let me = nodes.len();
                     let feature = u.int_in_range(0..=inputs as u16 - 1)?;
-                    nodes.push(TreeNodeSpec { feature: Some(feature), value: float(u)?, right: 0 });
+                    nodes.push(TreeNodeSpec {
+                        feature: Some(feature),
+                        value: float(u)?,
+                        right: 0,
+                    });
                     grow(u, nodes, inputs, depth + 1)?;
                     nodes[me].right = nodes.len() as u32;
                     grow(u, nodes, inputs, depth + 1)
                 }
                 grow(u, &mut nodes, inputs, 0)?;
             }
-            (BasisSpec::Trees { inputs: inputs as u8, trees_per_block: tpb, roots, nodes }, 0)
+            (
+                BasisSpec::Trees {
+                    inputs: inputs as u8,
+                    trees_per_block: tpb,
+                    roots,
+                    nodes,
+                },
+                0,
+            )
         }
     };
     let mut weights = Vec::with_capacity(blocks * features);
@@ -124,9 +175,15 @@ fn spec(u: &mut Unstructured<'_>) -> Result<PolicySpec> {
         domain: "fuzz".into(),
         state_dim,
         discount: 0.9,
-        kernel: if u.arbitrary()? { MathKernel::Exact } else { MathKernel::Fast },
+        kernel: if u.arbitrary()? {
+            MathKernel::Exact
+        } else {
+            MathKernel::Fast
+        },
         actions,
-        normalise: (0..inputs).map(|i| (0.1 * i as f32, 1.0 + i as f32)).collect(),
+        normalise: (0..inputs)
+            .map(|i| (0.1 * i as f32, 1.0 + i as f32))
+            .collect(),
         basis,
         controller,
         weights,
@@ -173,7 +230,10 @@ fuzz_target!(|data: &[u8]| {
     let seed: u64 = u.arbitrary().unwrap_or(0);
     let Ok(blob) = s.to_blob() else { return };
     let policy = Policy::new_checked(&blob).expect("the writer wrote a blob the loader rejects");
-    let again = policy.to_spec().to_blob().expect("to_spec of a loaded policy does not encode");
+    let again = policy
+        .to_spec()
+        .to_blob()
+        .expect("to_spec of a loaded policy does not encode");
     assert_eq!(again, blob, "to_spec -> to_blob is not the identity");
     common::drive(policy, &mut common::Rng(seed), 4);
 });
