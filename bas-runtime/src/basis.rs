@@ -180,40 +180,92 @@ impl<'a> Rbf<'a> {
         Ok(())
     }
 
+    /// The features at `z`, in order: the constant, then every centre, last input
+    /// fastest.
+    ///
+    /// A centre's squared distance is summed over the inputs in order from `0.0`
+    /// (`r2 = ((0 + d0^2) + d1^2) + ...`). The partial sums over the leading inputs are
+    /// kept between centres (`partial[i]` is the sum over inputs `0..i`) and only the
+    /// ones behind an odometer digit that moved are recomputed, so a centre costs one
+    /// squared difference and one addition for the last input: the same operations in the
+    /// same order as the plain sum, hence the same bits, with the state inputs' terms
+    /// (which come first) reused across the centres that share them. The radial
+    /// function is `exp(r / -(2 sigma^2))`, which is `exp(-r / (2 sigma^2))` bit for bit
+    /// (IEEE-754 division is sign-symmetric).
     #[inline]
     fn for_each_feature(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
         if self.constant {
             f(1.0);
         }
         let counts = self.counts();
-        let n = counts.len();
+        let Some((&last_count, outer)) = counts.split_last() else {
+            return;
+        };
+        let n_outer = outer.len();
         let mut start = [0usize; MAX_INPUTS];
         let mut acc = 0usize;
         for (s, &c) in start.iter_mut().zip(counts) {
             *s = acc;
             acc += c as usize;
         }
-        let two_s2 = 2.0 * self.sigma * self.sigma;
+        let last_start = start.get(n_outer).copied().unwrap_or(0);
+        let last_levels = self.levels.sub(last_start, last_count as usize);
+        let z_last = z.get(n_outer).copied();
+        let neg_two_s2 = -(2.0 * self.sigma * self.sigma);
+        // The squared difference of input i to its level l, or nothing when z is short.
+        let sq = |i: usize, l: u8| -> Option<f32> {
+            let x = *z.get(i)?;
+            let d = x - self.levels.get(start.get(i)? + l as usize);
+            Some(d * d)
+        };
         let mut idx = [0u8; MAX_INPUTS];
-        for _ in 0..self.centres() {
-            let mut r2 = 0.0f32;
-            for ((&x, &s), &i) in z.iter().zip(&start).zip(&idx).take(n) {
-                let d = x - self.levels.get(s + i as usize);
-                r2 += d * d;
+        let mut partial = [0f32; MAX_INPUTS + 1];
+        let mut from = 0usize;
+        loop {
+            // partial[i + 1] for the inputs from `from` on, whose digits changed.
+            for i in from..n_outer {
+                let p = partial.get(i).copied().unwrap_or(0.0);
+                let l = idx.get(i).copied().unwrap_or(0);
+                let next = match sq(i, l) {
+                    Some(t) => p + t,
+                    None => p,
+                };
+                if let Some(slot) = partial.get_mut(i + 1) {
+                    *slot = next;
+                }
             }
-            let r = match self.kernel {
-                RbfKernel::Distance => kernel.sqrt(r2),
-                RbfKernel::Gaussian => r2,
-            };
-            f(kernel.exp(-r / two_s2));
-            // Odometer step, last input fastest.
-            for (i, &c) in idx.iter_mut().zip(counts).rev() {
-                *i += 1;
-                if *i < c {
+            let base = partial.get(n_outer).copied().unwrap_or(0.0);
+            for level in last_levels.iter() {
+                let r2 = match z_last {
+                    Some(x) => {
+                        let d = x - level;
+                        base + d * d
+                    }
+                    None => base,
+                };
+                let r = match self.kernel {
+                    RbfKernel::Distance => kernel.sqrt(r2),
+                    RbfKernel::Gaussian => r2,
+                };
+                f(kernel.exp(r / neg_two_s2));
+            }
+            // Odometer step over the leading inputs, the last of them fastest.
+            let mut i = n_outer;
+            loop {
+                if i == 0 {
+                    return;
+                }
+                i -= 1;
+                let (Some(d), Some(&c)) = (idx.get_mut(i), counts.get(i)) else {
+                    return;
+                };
+                *d += 1;
+                if *d < c {
                     break;
                 }
-                *i = 0;
+                *d = 0;
             }
+            from = i;
         }
     }
 }
@@ -509,17 +561,93 @@ impl Basis<'_> {
                 }
             }
             _ => {
-                let mut acc = LinearValues::new(out, weights, self.features());
+                let mut acc = Chunked::new(out, weights.as_bytes(), self.features());
                 self.for_each_feature(z, kernel, |phi| acc.push(phi));
+                acc.finish();
             }
+        }
+    }
+}
+
+/// Features buffered before their weights are applied, per block.
+const CHUNK: usize = 32;
+
+/// [`LinearValues`]'s arithmetic, restructured for speed: features are buffered
+/// [`CHUNK`] at a time and each block then runs over its contiguous slice of weights
+/// (one bounds check per chunk, none per weight, the running sum in a register). Every
+/// block's value is still `((0 + w0 phi0) + w1 phi1) + ...` in feature order, so the bits
+/// equal `LinearValues`'s (which the trainer uses on cached features); only the order in
+/// which *different* blocks are advanced changes, and blocks do not interact.
+struct Chunked<'o, 'w> {
+    out: &'o mut [f32],
+    weights: &'w [u8],
+    features: usize,
+    buf: [f32; CHUNK],
+    n: usize,
+    j: usize,
+}
+
+impl<'o, 'w> Chunked<'o, 'w> {
+    #[inline]
+    fn new(out: &'o mut [f32], weights: &'w [u8], features: usize) -> Self {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        Chunked {
+            out,
+            weights,
+            features,
+            buf: [0.0; CHUNK],
+            n: 0,
+            j: 0,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, phi: f32) {
+        if let Some(slot) = self.buf.get_mut(self.n) {
+            *slot = phi;
+        }
+        self.n += 1;
+        if self.n >= CHUNK {
+            self.flush();
+        }
+    }
+
+    #[inline(never)]
+    fn flush(&mut self) {
+        let phis = self.buf.get(..self.n).unwrap_or(&[]);
+        let stride = self.features.saturating_mul(4);
+        let mut off = self.j.saturating_mul(4);
+        for o in self.out.iter_mut() {
+            let end = off.saturating_add(phis.len() * 4);
+            let w = self.weights.get(off..end).unwrap_or(&[]);
+            let mut acc = *o;
+            for (c, &phi) in w.chunks_exact(4).zip(phis) {
+                if let &[a, b, c, d] = c {
+                    acc += f32::from_le_bytes([a, b, c, d]) * phi;
+                }
+            }
+            *o = acc;
+            off = off.saturating_add(stride);
+        }
+        self.j += self.n;
+        self.n = 0;
+    }
+
+    #[inline]
+    fn finish(mut self) {
+        if self.n > 0 {
+            self.flush();
         }
     }
 }
 
 /// Accumulates every block's value of a linear basis, one feature at a time.
 ///
-/// This is the runtime's only dot product: [`Basis::values`] feeds it features as it
-/// computes them, and the trainer feeds it cached features, so both get the same bits.
+/// This is the runtime's dot product: the trainer feeds it cached features, and
+/// [`Basis::values`] computes the very same sums (per block `((0 + w0 phi0) + w1 phi1) +
+/// ...`, in feature order) through a chunked copy of this arithmetic that is faster on
+/// a microcontroller, so both get the same bits (tested: `values_equal_linear_values`).
+/// Any change to the summation order must be made to both together.
 pub struct LinearValues<'o, 'w> {
     out: &'o mut [f32],
     weights: F32s<'w>,
@@ -543,8 +671,17 @@ impl<'o, 'w> LinearValues<'o, 'w> {
     /// Adds the next feature's contribution to every block.
     #[inline]
     pub fn push(&mut self, phi: f32) {
-        for (b, o) in self.out.iter_mut().enumerate() {
-            *o += self.weights.get(b * self.features + self.j) * phi;
+        let bytes = self.weights.as_bytes();
+        let stride = self.features.saturating_mul(4);
+        let mut off = self.j.saturating_mul(4);
+        for o in self.out.iter_mut() {
+            // Weight `b * features + j`, or 0 past the end.
+            let w = match bytes.get(off..off.saturating_add(4)) {
+                Some(&[a, b, c, d]) => f32::from_le_bytes([a, b, c, d]),
+                _ => 0.0,
+            };
+            *o += w * phi;
+            off = off.saturating_add(stride);
         }
         self.j += 1;
     }
@@ -563,4 +700,130 @@ pub fn argmax(values: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
         }
     }
     best
+}
+
+#[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::unwrap_used)]
+mod test {
+    use super::*;
+    use crate::blob::{BasisSpec, PolicySpec};
+    use crate::testkit;
+    use crate::Policy;
+    extern crate std;
+    use std::vec::Vec;
+
+    /// The plain RBF features as first written: every centre's distance summed from
+    /// scratch, `exp(-r / (2 sigma^2))`.
+    fn rbf_reference(r: &Rbf<'_>, z: &[f32], kernel: MathKernel) -> Vec<f32> {
+        let mut out = Vec::new();
+        if r.constant {
+            out.push(1.0);
+        }
+        let counts = r.counts();
+        let n = counts.len();
+        let mut start = [0usize; MAX_INPUTS];
+        let mut acc = 0usize;
+        for (s, &c) in start.iter_mut().zip(counts) {
+            *s = acc;
+            acc += c as usize;
+        }
+        let two_s2 = 2.0 * r.sigma * r.sigma;
+        let mut idx = [0u8; MAX_INPUTS];
+        for _ in 0..r.centres() {
+            let mut r2 = 0.0f32;
+            for ((&x, &s), &i) in z.iter().zip(&start).zip(&idx).take(n) {
+                let d = x - r.levels.get(s + i as usize);
+                r2 += d * d;
+            }
+            let rr = match r.kernel {
+                RbfKernel::Distance => kernel.sqrt(r2),
+                RbfKernel::Gaussian => r2,
+            };
+            out.push(kernel.exp(-rr / two_s2));
+            for (i, &c) in idx.iter_mut().zip(counts).rev() {
+                *i += 1;
+                if *i < c {
+                    break;
+                }
+                *i = 0;
+            }
+        }
+        out
+    }
+
+    fn specs() -> Vec<PolicySpec> {
+        let mut v = testkit::all();
+        let mut grid = testkit::pendulum_bas(8, MathKernel::Fast);
+        if let BasisSpec::Rbf { levels, .. } = &mut grid.basis {
+            *levels = std::vec![
+                std::vec![-1.0, -0.5, 0.0, 0.5, 1.0],
+                std::vec![-0.7, 0.7],
+                std::vec![-1.0, -0.3, 0.2, 0.4, 0.6, 0.8, 1.0],
+            ];
+        }
+        grid.weights = (0..2 * 71)
+            .map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.07)
+            .collect();
+        v.push(grid);
+        v
+    }
+
+    fn points(inputs: usize) -> Vec<Vec<f32>> {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        (0..64)
+            .map(|_| {
+                (0..inputs)
+                    .map(|_| {
+                        seed = seed
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        ((seed >> 40) as f32 / (1u64 << 24) as f32) * 3.0 - 1.5
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rbf_features_keep_their_bits() {
+        for spec in specs() {
+            let blob = spec.to_blob().unwrap();
+            let p = Policy::new_checked(&blob).unwrap();
+            let Basis::Rbf(r) = p.basis() else { continue };
+            for z in points(p.inputs()) {
+                let mut got = Vec::new();
+                p.basis()
+                    .for_each_feature(&z, p.kernel(), |f| got.push(f.to_bits()));
+                let want: Vec<u32> = rbf_reference(r, &z, p.kernel())
+                    .iter()
+                    .map(|f| f.to_bits())
+                    .collect();
+                assert_eq!(got, want, "{z:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn values_equal_linear_values() {
+        for spec in specs() {
+            let blob = spec.to_blob().unwrap();
+            let p = Policy::new_checked(&blob).unwrap();
+            if p.basis().features() == 0 {
+                continue;
+            }
+            for z in points(p.inputs()) {
+                let mut fast = std::vec![0f32; p.blocks()];
+                p.basis().values(&z, p.kernel(), p.weights(), &mut fast);
+                let mut phi = Vec::new();
+                p.basis().for_each_feature(&z, p.kernel(), |f| phi.push(f));
+                let mut slow = std::vec![0f32; p.blocks()];
+                let mut acc = LinearValues::new(&mut slow, p.weights(), p.basis().features());
+                for f in phi {
+                    acc.push(f);
+                }
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fast), bits(&slow), "{z:?}");
+            }
+        }
+    }
 }

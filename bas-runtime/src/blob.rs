@@ -23,6 +23,9 @@ pub const MAGIC: [u8; 4] = *b"BASP";
 /// The format version this runtime writes and reads.
 pub const FORMAT_VERSION: u16 = 1;
 
+/// Block counts up to this use a small values array in [`Policy::greedy`].
+const SMALL_BLOCKS: usize = 16;
+
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// The CRC-32 used by the blob trailer.
@@ -264,8 +267,25 @@ impl<'a> Policy<'a> {
     /// policies by.
     #[inline]
     pub fn greedy(&self, z: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
-        let mut values = [0f32; MAX_BLOCKS];
-        let n = self.blocks.min(MAX_BLOCKS);
+        // Most policies have few blocks (BAS with one action variable: 2); a small array
+        // spares zeroing all MAX_BLOCKS entries on every query.
+        if self.blocks <= SMALL_BLOCKS {
+            let mut values = [0f32; SMALL_BLOCKS];
+            self.greedy_in(&mut values, z, allowed)
+        } else {
+            let mut values = [0f32; MAX_BLOCKS];
+            self.greedy_in(&mut values, z, allowed)
+        }
+    }
+
+    #[inline]
+    fn greedy_in(
+        &self,
+        values: &mut [f32],
+        z: &[f32],
+        allowed: impl Fn(usize) -> bool,
+    ) -> (usize, f32) {
+        let n = self.blocks.min(values.len());
         let values = values.get_mut(..n).unwrap_or(&mut []);
         self.block_values(z, values);
         crate::basis::argmax(values, allowed)

@@ -1,7 +1,25 @@
 //! The math kernel a policy was trained with, recorded in its blob.
 //!
-//! Both kernels are pure Rust and use only IEEE-754 `f32` operations, so a feature value
-//! computed on the host equals, bit for bit, the one computed on a Cortex-M4F.
+//! Both kernels use only IEEE-754 `f32` operations (`+ - * /`, a correctly rounded square
+//! root, bit manipulation), so a feature value computed on the host equals, bit for bit,
+//! the one computed on a Cortex-M4F.
+//!
+//! - `exact`: `exp` is `libm::expf`, bit for bit (the common range is an inlined copy of
+//!   its algorithm with the `scalbnf` call replaced by an exact multiplication by a power
+//!   of two; everything else calls `libm::expf` itself); `sqrt` is correctly rounded.
+//! - `fast`: `exp` is [`exp_fast`], a range reduction to `2^f` on `[-1/2, 1/2]` and a
+//!   degree-3 polynomial, relative error below `8e-5` everywhere it does not clamp
+//!   (about 25 instructions on a Cortex-M4F against libm's 57); `sqrt` is the same
+//!   correctly rounded square root as `exact` (one `vsqrt.f32` on a hard-float ARM, and
+//!   exact, unlike an approximation). Until this version `fast` meant `micromath`, whose
+//!   `exp` turned out *slower* than libm's on the M4F (86 instructions) and whose `sqrt`
+//!   was off by up to 6%; a policy trained with the old `fast` kernel must be retrained.
+//!
+//! The square root: on `target_arch = "arm"` with the hard-float ABI (`eabihf`, so an FPU
+//! with `vsqrt.f32`) it is that one instruction, through a one-line inline-asm shim (the
+//! only `unsafe` in the crate); elsewhere `libm::sqrtf`, which is correctly rounded too
+//! (and itself a single `sqrtss` on x86-64). IEEE-754 requires `sqrt` to be correctly
+//! rounded, so both give the same bits for every input.
 
 use serde::{Deserialize, Serialize};
 
@@ -10,12 +28,13 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "kebab-case")]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum MathKernel {
-    /// `libm`: correctly rounded `sqrt`, `exp` within 1 ulp. The default.
+    /// `libm`'s `expf` (within 1 ulp), bit for bit, and a correctly rounded `sqrt`. The
+    /// default.
     #[default]
     Exact,
-    /// `micromath`: fast approximations for tight cycle budgets. Their error is large
-    /// (`sqrt` up to about 6%, `exp` a few percent), which is harmless for a policy
-    /// *trained* with this kernel, since features only need to be consistent.
+    /// A fast `exp` (relative error below `8e-5`, see [`exp_fast`]) and the same
+    /// correctly rounded `sqrt`, for tight cycle budgets. The error is harmless for a
+    /// policy *trained* with this kernel, since features only need to be consistent.
     Fast,
 }
 
@@ -24,18 +43,15 @@ impl MathKernel {
     #[inline]
     pub fn exp(self, x: f32) -> f32 {
         match self {
-            MathKernel::Exact => libm::expf(x),
-            MathKernel::Fast => <f32 as micromath::F32Ext>::exp(x),
+            MathKernel::Exact => exp_exact(x),
+            MathKernel::Fast => exp_fast(x),
         }
     }
 
-    /// Square root.
+    /// Square root (correctly rounded with both kernels).
     #[inline]
     pub fn sqrt(self, x: f32) -> f32 {
-        match self {
-            MathKernel::Exact => libm::sqrtf(x),
-            MathKernel::Fast => <f32 as micromath::F32Ext>::sqrt(x),
-        }
+        sqrt(x)
     }
 
     /// The kernel's name as written on the command line and in `inspect`.
@@ -47,6 +63,121 @@ impl MathKernel {
     }
 }
 
+/// The correctly rounded square root: `vsqrt.f32` on hard-float ARM.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[inline(always)]
+#[allow(unsafe_code)]
+pub fn sqrt(x: f32) -> f32 {
+    let mut y = x;
+    // SAFETY: `vsqrt.f32` reads and writes one single-precision FPU register and nothing
+    // else: no memory, no stack, no flags (`vsqrt` does not touch the APSR). Every
+    // `eabihf` target has an FPU with this instruction. The result is IEEE-754's
+    // correctly rounded square root, the same bits `libm::sqrtf` computes in software.
+    unsafe {
+        core::arch::asm!(
+            "vsqrt.f32 {0}, {0}",
+            inout(sreg) y,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+    }
+    y
+}
+
+/// The correctly rounded square root: `libm::sqrtf` (a `sqrtss` on x86-64).
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+#[inline(always)]
+pub fn sqrt(x: f32) -> f32 {
+    libm::sqrtf(x)
+}
+
+// libm 0.2's constants, by their bits.
+const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
+const P1: f32 = f32::from_bits(0x3e2a_aa8f);
+const P2: f32 = f32::from_bits(0xbb35_5215);
+
+/// `libm::expf(x)`, bit for bit, with the common case inlined.
+///
+/// For `|x| < 87.33` (where `libm` would neither overflow nor underflow) this is libm
+/// 0.2's (FreeBSD's) algorithm operation for operation, except that the final
+/// `scalbnf(y, k)` is `y * 2^k` with `2^k` built from its bits: `k` is in `[-126, 126]`
+/// there, so `2^k` is a normal `f32` and the product is the single rounding `scalbnf`
+/// does. Everything else (overflow, underflow, NaN) is `libm::expf` itself. The test
+/// `exp_exact_is_libm` compares the two on every `f32` with `|x| < 88` when run with
+/// `--ignored`, and on a sample otherwise.
+#[inline]
+pub fn exp_exact(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let hx = bits & 0x7fff_ffff;
+    if hx >= 0x42ae_ac50 {
+        // |x| >= 87.33 or NaN: overflow, underflow and NaN handling stay libm's.
+        return libm::expf(x);
+    }
+    // Argument reduction, as libm: x = k ln2 + r, |r| <= ln2 / 2.
+    let (k, hi, lo) = if hx > 0x3eb1_7218 {
+        let neg = bits >> 31 != 0;
+        let k: i32 = if hx > 0x3f85_1592 {
+            (INV_LN2 * x + if neg { -0.5 } else { 0.5 }) as i32
+        } else if neg {
+            -1
+        } else {
+            1
+        };
+        let kf = k as f32;
+        (k, x - kf * LN2_HI, kf * LN2_LO)
+    } else if hx > 0x3900_0000 {
+        (0, x, 0.0)
+    } else {
+        return 1.0 + x;
+    };
+    let r = hi - lo;
+    let rr = r * r;
+    let c = r - rr * (P1 + rr * P2);
+    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+    if k == 0 {
+        return y;
+    }
+    // k in [-126, 126] here: 2^k is a normal f32 and y * 2^k rounds once, as scalbnf.
+    y * f32::from_bits(((k + 127) as u32) << 23)
+}
+
+/// `log2(e)` rounded to `f32`.
+const LOG2_E: f32 = core::f32::consts::LOG2_E;
+/// `1.5 * 2^23`: adding it to `|t| < 2^22` rounds `t` to an integer (ties to even) in the
+/// low mantissa bits.
+const ROUND: f32 = 12_582_912.0;
+/// Minimax (relative error) cubic for `2^f` on `[-1/2, 1/2]` by Remez exchange, the
+/// coefficients rounded to `f32`; `exp_fast_accuracy` checks the bound.
+const E0: f32 = 0.999_928_06;
+const E1: f32 = 0.693_260_97;
+const E2: f32 = 0.242_611_13;
+const E3: f32 = 0.055_171_67;
+
+/// The `fast` kernel's `e^x`: `2^t` with `t = x log2(e)` clamped to `[-125, 127]`, split
+/// into `k + f` with `k = round(t)`, and `2^f` from a cubic; `2^k` is added to the
+/// exponent bits.
+///
+/// Accuracy: relative error below `8e-5` for `x` in about `[-86.6, 88.0]` (`exp(0)` is
+/// `0.99993`, not 1); below that range the result is `2^-125`-ish instead of smaller
+/// (harmless for a feature) and above it about `2^127`. Monotone only up to the
+/// polynomial's error. Pure `f32` arithmetic and integer bit operations, so the same bits
+/// on every IEEE-754 machine; NaN gives a tiny positive value, never NaN.
+#[inline]
+pub fn exp_fast(x: f32) -> f32 {
+    let t = x * LOG2_E;
+    // Written so that NaN takes the lower clamp.
+    let t = if t > -125.0 { t } else { -125.0 };
+    let t = if t < 127.0 { t } else { 127.0 };
+    let r = t + ROUND;
+    // Same binade as ROUND, so the bit difference is the integer k, and r - ROUND is exact.
+    let k = r.to_bits() as i32 - ROUND.to_bits() as i32;
+    let f = t - (r - ROUND);
+    let p = E0 + f * (E1 + f * (E2 + f * E3));
+    // p in [0.707, 1.415], k in [-125, 127]: the exponent stays in [1, 254].
+    f32::from_bits((p.to_bits() as i32).wrapping_add(k << 23) as u32)
+}
+
 #[cfg(test)]
 mod test {
     use super::*;
@@ -55,12 +186,68 @@ mod test {
     fn kernels_agree_roughly() {
         for x in [-3.0f32, -1.0, -0.1, 0.0, 0.5] {
             let (e, f) = (MathKernel::Exact.exp(x), MathKernel::Fast.exp(x));
-            assert!((e - f).abs() <= 0.05 * e, "exp({x}): {e} vs {f}");
+            assert!((e - f).abs() <= 1e-4 * e, "exp({x}): {e} vs {f}");
         }
         for x in [0.0f32, 0.25, 1.0, 2.0, 9.0] {
-            let (e, f) = (MathKernel::Exact.sqrt(x), MathKernel::Fast.sqrt(x));
-            assert!((e - f).abs() <= 0.07 * e + 1e-6, "sqrt({x}): {e} vs {f}");
+            assert_eq!(MathKernel::Exact.sqrt(x), libm::sqrtf(x));
+            assert_eq!(MathKernel::Fast.sqrt(x), libm::sqrtf(x));
         }
         assert_eq!(MathKernel::Exact.sqrt(2.0), core::f32::consts::SQRT_2);
+    }
+
+    fn check_exact(x: f32) {
+        let (a, b) = (exp_exact(x), libm::expf(x));
+        assert!(
+            a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+            "exp_exact({x:e} = {:#x}) = {a:e}, libm {b:e}",
+            x.to_bits()
+        );
+    }
+
+    #[test]
+    fn exp_exact_is_libm_on_a_sample() {
+        // Every 997th bit pattern: about 4.3 million inputs of every sign and exponent.
+        let mut b = 0u32;
+        while let Some(n) = b.checked_add(997) {
+            check_exact(f32::from_bits(b));
+            b = n;
+        }
+        for x in [
+            0.0f32,
+            -0.0,
+            87.33,
+            -87.33,
+            88.0,
+            -104.0,
+            f32::NAN,
+            f32::INFINITY,
+        ] {
+            check_exact(x);
+        }
+    }
+
+    #[test]
+    #[ignore = "every f32: about a minute; run with --ignored after touching exp_exact"]
+    fn exp_exact_is_libm() {
+        for b in 0..=u32::MAX {
+            check_exact(f32::from_bits(b));
+        }
+    }
+
+    #[test]
+    fn exp_fast_accuracy() {
+        let mut worst = 0.0f64;
+        let mut x = -86.0f32;
+        while x < 88.0 {
+            let want = (x as f64).exp();
+            let got = exp_fast(x) as f64;
+            worst = worst.max(((got - want) / want).abs());
+            x += 0.000_37;
+        }
+        assert!(worst < 8e-5, "worst relative error {worst:e}");
+        assert!(exp_fast(-1.0e9) > 0.0 && exp_fast(-1.0e9) < 1.0e-37);
+        assert!(exp_fast(f32::NAN) < 1.0e-37);
+        assert!(exp_fast(f32::NEG_INFINITY) >= 0.0);
+        assert!(exp_fast(1.0e9).is_finite());
     }
 }

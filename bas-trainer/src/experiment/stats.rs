@@ -1,0 +1,201 @@
+//! Means and 95% confidence intervals over repetitions.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::Record;
+use crate::error::Result;
+
+/// Mean and 95% confidence half-width of one metric at one point, over repetitions.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Stat {
+    /// Repetitions that have the metric.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for one value).
+    pub sd: f64,
+    /// Half-width of the 95% confidence interval of the mean (Student's t).
+    pub ci95: f64,
+    /// Smallest value.
+    pub min: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
+/// Two-sided 97.5% quantile of Student's t with `df` degrees of freedom.
+pub fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+        2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::INFINITY,
+        1..=30 => T[df - 1],
+        31..=60 => 2.042 - (df - 30) as f64 * (2.042 - 2.000) / 30.0,
+        61..=120 => 2.000 - (df - 60) as f64 * (2.000 - 1.980) / 60.0,
+        _ => 1.96,
+    }
+}
+
+impl Stat {
+    /// Statistics of `xs` (at least one value).
+    pub fn of(xs: &[f64]) -> Option<Stat> {
+        if xs.is_empty() {
+            return None;
+        }
+        let n = xs.len();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let sd = if n > 1 {
+            (xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        let ci95 = if n > 1 { t975(n - 1) * sd / (n as f64).sqrt() } else { 0.0 };
+        Some(Stat {
+            n,
+            mean,
+            sd,
+            ci95,
+            min: xs.iter().copied().fold(f64::INFINITY, f64::min),
+            max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        })
+    }
+}
+
+/// One aggregated point: statistics of every metric at `(group, series, x)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// Sweep.
+    pub group: String,
+    /// Controller.
+    pub series: String,
+    /// Swept value.
+    pub x: f64,
+    /// Repetitions at this point.
+    pub reps: usize,
+    /// Per metric.
+    pub metrics: BTreeMap<String, Stat>,
+}
+
+/// Aggregated records, in first-appearance order of `(group, series)` and increasing `x`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Aggregate {
+    /// The points.
+    pub points: Vec<Point>,
+}
+
+impl Aggregate {
+    /// The point at `(group, series, x)`.
+    pub fn get(&self, group: &str, series: &str, x: f64) -> Option<&Point> {
+        self.points
+            .iter()
+            .find(|p| p.group == group && p.series == series && p.x == x)
+    }
+
+    /// A metric's statistics at `(group, series, x)`.
+    pub fn stat(&self, group: &str, series: &str, x: f64, metric: &str) -> Option<&Stat> {
+        self.get(group, series, x).and_then(|p| p.metrics.get(metric))
+    }
+
+    /// The series of `group`, in order.
+    pub fn series(&self, group: &str) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for p in self.points.iter().filter(|p| p.group == group) {
+            if !out.contains(&p.series) {
+                out.push(p.series.clone());
+            }
+        }
+        out
+    }
+
+    /// `(x, stat)` of `metric` along `(group, series)`.
+    pub fn curve(&self, group: &str, series: &str, metric: &str) -> Vec<(f64, Stat)> {
+        self.points
+            .iter()
+            .filter(|p| p.group == group && p.series == series)
+            .filter_map(|p| p.metrics.get(metric).map(|s| (p.x, s.clone())))
+            .collect()
+    }
+}
+
+/// Groups records by `(group, series, x)` and computes statistics over repetitions.
+pub fn aggregate(records: &[Record]) -> Aggregate {
+    let mut order: Vec<(String, String)> = Vec::new();
+    let mut by: BTreeMap<(usize, u64), (f64, BTreeMap<String, Vec<f64>>, usize)> = BTreeMap::new();
+    for r in records {
+        let key = (r.group.clone(), r.series.clone());
+        let gi = match order.iter().position(|k| *k == key) {
+            Some(i) => i,
+            None => {
+                order.push(key);
+                order.len() - 1
+            }
+        };
+        // Order x numerically: the bits of a non-negative f64 sort like the value.
+        let xk = if r.x >= 0.0 { r.x.to_bits() } else { 0 };
+        let e = by.entry((gi, xk)).or_insert_with(|| (r.x, BTreeMap::new(), 0));
+        e.2 += 1;
+        for (m, v) in &r.metrics {
+            e.1.entry(m.clone()).or_default().push(*v);
+        }
+    }
+    Aggregate {
+        points: by
+            .into_iter()
+            .map(|((gi, _), (x, ms, reps))| Point {
+                group: order[gi].0.clone(),
+                series: order[gi].1.clone(),
+                x,
+                reps,
+                metrics: ms
+                    .into_iter()
+                    .filter_map(|(m, v)| Stat::of(&v).map(|s| (m, s)))
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+/// Writes `group,series,x,metric,n,mean,sd,ci95,min,max`.
+pub fn write_curves_csv(agg: &Aggregate, path: &Path) -> Result<()> {
+    crate::atomic::write_with(path, |w| {
+        let mut out = csv::Writer::from_writer(w);
+        out.write_record(["group", "series", "x", "metric", "n", "mean", "sd", "ci95", "min", "max"])?;
+        for p in &agg.points {
+            for (m, s) in &p.metrics {
+                out.write_record([
+                    p.group.as_str(),
+                    p.series.as_str(),
+                    &p.x.to_string(),
+                    m,
+                    &s.n.to_string(),
+                    &s.mean.to_string(),
+                    &s.sd.to_string(),
+                    &s.ci95.to_string(),
+                    &s.min.to_string(),
+                    &s.max.to_string(),
+                ])?;
+            }
+        }
+        out.flush()
+    })
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    #[test]
+    fn stat_of_known_values() {
+        let s = Stat::of(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+        assert_eq!(s.mean, 2.5);
+        assert!((s.sd - 1.2909944).abs() < 1e-6);
+        assert!((s.ci95 - 3.182 * 1.2909944 / 2.0).abs() < 1e-6);
+        assert!(Stat::of(&[]).is_none());
+        assert_eq!(Stat::of(&[5.0]).unwrap().ci95, 0.0);
+    }
+}

@@ -1,0 +1,229 @@
+//! Train -> blob -> runtime -> plant, with the paper's settings where they are cheap
+//! enough for `cargo test`.
+
+use bas_runtime::{Controller, Policy, SimCounter, UNLIMITED};
+use bas_trainer::dataset::{block_values, input, push_features, weight_bytes};
+use bas_trainer::presets::ControllerChoice;
+use bas_trainer::{train_random, Algo, TrainConfig, Trained};
+use firmware_sim::closed_loop::{run, LoopConfig, Report};
+use firmware_sim::plants::{build, Domain, PlantConfig};
+use rand::{Rng, SeedableRng};
+
+fn quiet() -> indicatif::ProgressBar {
+    indicatif::ProgressBar::hidden()
+}
+
+fn evaluate(
+    trained: &Trained,
+    domain: Domain,
+    plant: PlantConfig,
+    episodes: usize,
+    seed: u64,
+) -> Report {
+    let policy = Policy::new_checked(&trained.blob).unwrap();
+    let mut ctl = Controller::new(policy);
+    let plant = build(domain, &plant).unwrap();
+    run(
+        plant.as_ref(),
+        &mut ctl,
+        &LoopConfig {
+            episodes,
+            seed,
+            ..LoopConfig::default()
+        },
+    )
+    .unwrap()
+}
+
+fn noise(n: f64) -> PlantConfig {
+    PlantConfig {
+        noise: Some(n),
+        period: None,
+    }
+}
+
+/// The headline: 1,000 random episodes, BAS-LSPI at 8 bits, 100 test episodes
+/// of 3,000 steps.
+#[test]
+fn pendulum_bas_lspi_balances_with_little_force() {
+    let cfg = TrainConfig::new(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas);
+    let trained = train_random(&cfg, 1000, 11, &quiet()).unwrap();
+    let lspi = trained.report.lspi.as_ref().unwrap();
+    assert!(lspi.converged && lspi.iterations <= 20, "{lspi:?}");
+    let r10 = evaluate(&trained, Domain::Pendulum, noise(10.0), 100, 5);
+    assert!(r10.success_rate >= 0.99, "10 N: {}", r10.success_rate);
+    assert!(
+        r10.mean_abs_action[0] <= 8.0,
+        "mean force {}",
+        r10.mean_abs_action[0]
+    );
+    // Under twice the training noise most episodes still balance. The paper reports
+    // 99.64% over 100 controllers; ours vary more by training seed (README, Results).
+    let r20 = evaluate(&trained, Domain::Pendulum, noise(20.0), 100, 6);
+    assert!(r20.success_rate >= 0.9, "20 N: {}", r20.success_rate);
+    assert!(r20.mean_abs_action[0] > r10.mean_abs_action[0]);
+    // Same seed, same blob: training is deterministic.
+    assert_eq!(
+        train_random(&cfg, 1000, 11, &quiet()).unwrap().blob,
+        trained.blob
+    );
+
+    // Three actions balance too, with much more force.
+    let three = TrainConfig::new(Domain::Pendulum, Algo::Lspi, ControllerChoice::Discrete(3));
+    let t3 = train_random(&three, 1000, 11, &quiet()).unwrap();
+    let r3 = evaluate(&t3, Domain::Pendulum, noise(10.0), 100, 5);
+    assert!(r3.success_rate >= 0.9, "3 actions: {}", r3.success_rate);
+    assert!(
+        r3.mean_abs_action[0] > 1.2 * r10.mean_abs_action[0],
+        "3 actions {} vs BAS {}",
+        r3.mean_abs_action[0],
+        r10.mean_abs_action[0]
+    );
+    assert!(r3.mean_return < r10.mean_return);
+}
+
+#[test]
+fn pendulum_bas_fqi_least_squares_balances() {
+    let mut cfg = TrainConfig::new(Domain::Pendulum, Algo::Fqi, ControllerChoice::Bas);
+    cfg.fqi.iterations = 300;
+    let trained = train_random(&cfg, 1000, 11, &quiet()).unwrap();
+    let r = evaluate(&trained, Domain::Pendulum, noise(10.0), 20, 5);
+    assert!(r.success_rate >= 0.95, "FQI: {}", r.success_rate);
+    assert!(
+        r.mean_abs_action[0] <= 12.0,
+        "FQI force {}",
+        r.mean_abs_action[0]
+    );
+}
+
+/// The trainer's greedy decisions, computed from its cached features and f32 weights,
+/// equal the runtime's for the exported blob, on 10,000 random augmented states, and a
+/// search replayed with them equals `decide`.
+#[test]
+fn trainer_and_runtime_decide_alike() {
+    let cfg = TrainConfig::new(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas);
+    let trained = train_random(&cfg, 200, 3, &quiet()).unwrap();
+    let policy = Policy::new_checked(&trained.blob).unwrap();
+    let nf = policy.basis().features();
+    let bytes = weight_bytes(&trained.spec.weights);
+    let w = bas_runtime::le::F32s::new_checked(&bytes).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let mut ctl = Controller::new(policy.clone());
+    for _ in 0..10_000 {
+        let s = [
+            rng.random_range(-1.6f32..1.6),
+            rng.random_range(-4.0f32..4.0),
+        ];
+        let a = [rng.random_range(-50.0f32..50.0)];
+        let z = input(&policy, &s, &a);
+        let mut phi = Vec::new();
+        push_features(&policy, &z, &mut phi);
+        let mut v = [0f32; 2];
+        block_values(&phi, w, nf, &mut v);
+        let trainer = bas_runtime::basis::argmax(&v, |_| true).0;
+        let runtime = policy.greedy(&z[..policy.inputs()], |_| true).0;
+        assert_eq!(trainer, runtime, "state {s:?} action {a:?}");
+
+        // The whole search, replayed with the trainer's rule.
+        let mut search = bas_runtime::Search::new(policy.actions());
+        while !search.done() {
+            let mut p = [0f32];
+            search.values(&mut p);
+            let mut phi = Vec::new();
+            push_features(&policy, &input(&policy, &s, &p), &mut phi);
+            block_values(&phi, w, nf, &mut v);
+            search.apply(bas_runtime::basis::argmax(&v, |_| true).0);
+        }
+        let mut p = [0f32];
+        search.values(&mut p);
+        let d = ctl.decide(&s, UNLIMITED, &mut SimCounter::new()).unwrap();
+        assert_eq!(d.action[0].to_bits(), p[0].to_bits());
+    }
+}
+
+#[test]
+fn double_integrator_bas_beats_discrete() {
+    let episodes = 300;
+    let bas = train_random(
+        &TrainConfig::new(Domain::DoubleIntegrator, Algo::Lspi, ControllerChoice::Bas),
+        episodes,
+        4,
+        &quiet(),
+    )
+    .unwrap();
+    let rb = evaluate(&bas, Domain::DoubleIntegrator, PlantConfig::default(), 1, 0);
+    for m in [3u16, 5] {
+        let d = train_random(
+            &TrainConfig::new(
+                Domain::DoubleIntegrator,
+                Algo::Lspi,
+                ControllerChoice::Discrete(m),
+            ),
+            episodes,
+            4,
+            &quiet(),
+        )
+        .unwrap();
+        let rd = evaluate(&d, Domain::DoubleIntegrator, PlantConfig::default(), 1, 0);
+        assert!(
+            rb.mean_return > rd.mean_return,
+            "BAS {} vs {m} actions {}",
+            rb.mean_return,
+            rd.mean_return
+        );
+    }
+}
+
+#[test]
+fn car_on_the_hill_bas_fqi_trees_reaches_the_goal() {
+    // 0.5 s control period: a handful of steps to the goal, so a small FQI suffices.
+    let mut cfg = TrainConfig::new(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas);
+    cfg.plant.period = Some(0.5);
+    cfg.bits = 4;
+    cfg.trees.n_trees = 10;
+    cfg.fqi.iterations = 40;
+    let trained = train_random(&cfg, 600, 2, &quiet()).unwrap();
+    let r = evaluate(&trained, Domain::CarOnHill, cfg.plant, 1, 0);
+    assert_eq!(r.success_rate, 1.0, "{:?}", r.episodes);
+    assert!(r.mean_steps <= 20.0, "{}", r.mean_steps);
+}
+
+#[test]
+fn every_controller_trains_exports_and_runs() {
+    let cases = [
+        (
+            Domain::Pendulum,
+            Algo::Lspi,
+            ControllerChoice::Exhaustive(5),
+        ),
+        (Domain::Pendulum, Algo::Lspi, ControllerChoice::Aam),
+        (Domain::Pendulum, Algo::Fqi, ControllerChoice::Discrete(3)),
+        (
+            Domain::DoubleIntegrator,
+            Algo::Fqi,
+            ControllerChoice::Exhaustive(9),
+        ),
+        (
+            Domain::CarOnHill,
+            Algo::FqiTrees,
+            ControllerChoice::Discrete(2),
+        ),
+        (Domain::CarOnHill, Algo::Lspi, ControllerChoice::Bas),
+    ];
+    for (domain, algo, controller) in cases {
+        let mut cfg = TrainConfig::new(domain, algo, controller);
+        cfg.trees.n_trees = 5;
+        cfg.fqi.iterations = 30;
+        let trained = train_random(&cfg, 50, 1, &quiet()).unwrap();
+        assert!(trained.spec.weights.iter().all(|w| w.is_finite()));
+        let policy = Policy::new_checked(&trained.blob).unwrap();
+        assert_eq!(policy.domain(), domain.to_string());
+        assert_eq!(
+            policy.controller().name(),
+            controller.to_string().split(':').next().unwrap()
+        );
+        let r = evaluate(&trained, domain, PlantConfig::default(), 2, 0);
+        assert_eq!(r.episodes.len(), 2);
+        assert_eq!(r.episodes.iter().map(|e| e.decide_errors).sum::<u64>(), 0);
+    }
+}
