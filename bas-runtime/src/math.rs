@@ -16,8 +16,8 @@
 //!   was off by up to 6%; a policy trained with the old `fast` kernel must be retrained.
 //!
 //! The square root: on `target_arch = "arm"` with the hard-float ABI (`eabihf`, so an FPU
-//! with `vsqrt.f32`) it is that one instruction, through a one-line inline-asm shim (the
-//! only `unsafe` in the crate); elsewhere `libm::sqrtf`, which is correctly rounded too
+//! with `vsqrt.f32`) it is that one instruction, in a two-instruction `global_asm!` leaf
+//! function (the only `unsafe` in the crate, besides the call to it); elsewhere `libm::sqrtf`, which is correctly rounded too
 //! (and itself a single `sqrtss` on x86-64). IEEE-754 requires `sqrt` to be correctly
 //! rounded, so both give the same bits for every input.
 
@@ -68,19 +68,37 @@ impl MathKernel {
 #[inline(always)]
 #[allow(unsafe_code)]
 pub fn sqrt(x: f32) -> f32 {
-    let mut y = x;
-    // SAFETY: `vsqrt.f32` reads and writes one single-precision FPU register and nothing
-    // else: no memory, no stack, no flags (`vsqrt` does not touch the APSR). Every
-    // `eabihf` target has an FPU with this instruction. The result is IEEE-754's
-    // correctly rounded square root, the same bits `libm::sqrtf` computes in software.
-    unsafe {
-        core::arch::asm!(
-            "vsqrt.f32 {0}, {0}",
-            inout(sreg) y,
-            options(pure, nomem, nostack, preserves_flags)
-        );
+    // SAFETY: `bas_runtime_vsqrt_f32` (below) is a leaf function that follows the
+    // AAPCS-VFP calling convention of `extern "C"` on `eabihf` (argument and result in
+    // `s0`), touches no memory, no stack and no other register, and is defined for every
+    // input (`vsqrt.f32` is total: NaN in, NaN out; negative in, NaN out).
+    unsafe { arm::bas_runtime_vsqrt_f32(x) }
+}
+
+/// The one piece of assembly in the crate: a two-instruction leaf function. Inline `asm!`
+/// would save the call, but rustc accepts an FPU register operand only with the
+/// (unstable on ARM) `vfp2` target feature, which `thumbv7em-none-eabihf` does not
+/// declare to rustc even though its FPU has `vsqrt.f32`; the assembler does accept it.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[allow(unsafe_code)]
+mod arm {
+    core::arch::global_asm!(
+        ".section .text.bas_runtime_vsqrt_f32,\"ax\",%progbits",
+        ".global bas_runtime_vsqrt_f32",
+        ".type bas_runtime_vsqrt_f32,%function",
+        ".p2align 1",
+        ".thumb",
+        ".thumb_func",
+        "bas_runtime_vsqrt_f32:",
+        "vsqrt.f32 s0, s0",
+        "bx lr",
+        ".size bas_runtime_vsqrt_f32, . - bas_runtime_vsqrt_f32",
+    );
+
+    extern "C" {
+        /// `vsqrt.f32 s0, s0; bx lr`.
+        pub(super) fn bas_runtime_vsqrt_f32(x: f32) -> f32;
     }
-    y
 }
 
 /// The correctly rounded square root: `libm::sqrtf` (a `sqrtss` on x86-64).

@@ -38,6 +38,10 @@ enum Command {
     Expand(ExpandArgs),
     /// Print everything a policy blob holds.
     Inspect(InspectArgs),
+    /// Reproduce an experiment of the paper's section 5 (CSV, summary.json, plots).
+    Experiment(bas_trainer::experiment::ExperimentArgs),
+    /// Combine the partial results of `experiment --shard K/N` runs.
+    Merge(bas_trainer::experiment::MergeArgs),
 }
 
 #[derive(Debug, Args)]
@@ -210,6 +214,8 @@ fn main() -> ExitCode {
         Command::Train(a) => cmd_train(a),
         Command::Expand(a) => cmd_expand(a),
         Command::Inspect(a) => cmd_inspect(a),
+        Command::Experiment(a) => bas_trainer::experiment::run_experiment(&a),
+        Command::Merge(a) => bas_trainer::experiment::run_merge(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -160,7 +160,7 @@ fn draw_lines<DB: DrawingBackend>(
     };
     let fmt_y = |v: &f64| {
         let a = v.abs();
-        if a >= 1000.0 {
+        if a >= 100.0 {
             format!("{:.0}", v)
         } else if a >= 10.0 {
             format!("{:.1}", v)
@@ -174,7 +174,7 @@ fn draw_lines<DB: DrawingBackend>(
         .y_desc(c.y_label.as_str())
         .x_label_formatter(&fmt_x)
         .y_label_formatter(&fmt_y)
-        .x_labels(if c.log_x { ((x1 - x0) * 3.0) as usize + 1 } else { 10 })
+        .x_labels(if c.log_x { (x1 - x0).round() as usize + 1 } else { 10 })
         .light_line_style(RGBColor(235, 235, 235))
         .label_style(("sans-serif", 14))
         .draw()?;

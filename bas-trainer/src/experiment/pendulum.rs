@@ -24,7 +24,6 @@ use super::{derive_seed, evaluate_full, pm, Common, Headline, Job, Record};
 use crate::error::Result;
 use crate::fqi::FqiConfig;
 use crate::plot::{self, HistPanel, LineChart, Series};
-use crate::presets::ControllerChoice;
 use crate::{train_random, Algo, TrainConfig};
 
 /// Settings of the pendulum experiment.
