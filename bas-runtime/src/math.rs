@@ -78,7 +78,7 @@ pub fn sqrt(x: f32) -> f32 {
 /// The one piece of assembly in the crate: a two-instruction leaf function. Inline `asm!`
 /// would save the call, but rustc accepts an FPU register operand only with the
 /// (unstable on ARM) `vfp2` target feature, which `thumbv7em-none-eabihf` does not
-/// declare to rustc even though its FPU has `vsqrt.f32`; the assembler does accept it.
+/// declare to rustc even though its FPU (FPv4-SP) has `vsqrt.f32`.
 #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
 #[allow(unsafe_code)]
 mod arm {
@@ -90,7 +90,9 @@ mod arm {
         ".thumb",
         ".thumb_func",
         "bas_runtime_vsqrt_f32:",
-        "vsqrt.f32 s0, s0",
+        // vsqrt.f32 s0, s0 (encoding T1, 0xeeb1_0ac0), spelled out because `global_asm!`
+        // is assembled without the target's FPU features.
+        ".inst.w 0xeeb10ac0",
         "bx lr",
         ".size bas_runtime_vsqrt_f32, . - bas_runtime_vsqrt_f32",
     );

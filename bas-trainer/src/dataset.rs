@@ -183,15 +183,32 @@ pub fn allowed_mask(policy: &Policy<'_>, step: u8) -> u64 {
 pub fn bas(binary: &[BinarySample], t: &Template) -> LinearData {
     let p = t.policy();
     let nf = p.basis().features();
+    // Features are independent per sample: compute fixed chunks in parallel and join
+    // them in order, so the result does not depend on the thread count.
+    use rayon::prelude::*;
+    let parts: Vec<(Vec<f32>, Vec<f32>)> = binary
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            let (mut phi, mut next) = (
+                Vec::with_capacity(chunk.len() * nf),
+                Vec::with_capacity(chunk.len() * nf),
+            );
+            for b in chunk {
+                push_features(&p, &input(&p, &b.state, &b.point), &mut phi);
+                push_features(&p, &input(&p, &b.next_state, &b.next_point), &mut next);
+            }
+            (phi, next)
+        })
+        .collect();
     let mut phi = Vec::with_capacity(binary.len() * nf);
     let mut next = Vec::with_capacity(binary.len() * nf);
+    for (a, b) in parts {
+        phi.extend(a);
+        next.extend(b);
+    }
     let masks: Vec<u64> = (0..=Search::new(p.actions()).steps())
         .map(|s| allowed_mask(&p, s))
         .collect();
-    for b in binary {
-        push_features(&p, &input(&p, &b.state, &b.point), &mut phi);
-        push_features(&p, &input(&p, &b.next_state, &b.next_point), &mut next);
-    }
     LinearData {
         features: nf,
         blocks: p.blocks(),

@@ -5,14 +5,15 @@
 //! features only in the block of the greedy next decision, so LSTDQ's matrix
 //! `A = sum phi (phi - gamma phi')^T` is accumulated block by block: the `phi phi^T` part
 //! does not depend on the policy and is computed once; each iteration adds only the
-//! `gamma phi phi'^T` part. Sums are taken over fixed chunks in parallel and added in
-//! chunk order, so results are the same on any number of threads. Accumulation is in
+//! `gamma phi phi'^T` part, as one matrix product per (block, next block) pair. Every
+//! sum is a fixed, single-threaded matrix product over samples in index order (pairs run
+//! in parallel), so results are the same on any number of threads. Accumulation is in
 //! `f64`; the linear system is solved with nalgebra.
 
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-use crate::dataset::{LinearData, Template, CHUNK};
+use crate::dataset::{LinearData, Template};
 use crate::error::{Result, TrainError};
 
 /// LSPI settings.
@@ -58,98 +59,83 @@ struct Fixed {
     b: DVector<f64>,
 }
 
+/// Rows `idx` of an `n x nf` f32 array, each scaled by `scale(i)`, as the columns of an
+/// `nf x idx.len()` f64 matrix (column-major, so each sample is written contiguously).
+fn gather_t(src: &[f32], nf: usize, idx: &[usize], scale: impl Fn(usize) -> f64) -> DMatrix<f64> {
+    let mut data = Vec::with_capacity(idx.len() * nf);
+    for &i in idx {
+        let k = scale(i);
+        data.extend(src[i * nf..(i + 1) * nf].iter().map(|&v| k * v as f64));
+    }
+    DMatrix::from_vec(nf, idx.len(), data)
+}
+
+/// `x^T y` for samples stored as columns, by a matrix product (nalgebra hands large
+/// products to `matrixmultiply`).
+fn cross(xt: &DMatrix<f64>, yt: &DMatrix<f64>) -> DMatrix<f64> {
+    xt * yt.transpose()
+}
+
 fn fixed_part(d: &LinearData) -> Fixed {
     let nf = d.features;
     let dim = nf * d.blocks;
-    let n = d.len();
-    let parts: Vec<(Vec<f64>, Vec<f64>)> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            // Per block: nf x nf, row-major.
-            let mut a = vec![0f64; d.blocks * nf * nf];
-            let mut b = vec![0f64; dim];
-            let mut phi = vec![0f64; nf];
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let blk = d.block[i] as usize;
-                for (p, &f) in phi.iter_mut().zip(d.phi(i)) {
-                    *p = f as f64;
-                }
-                let ab = &mut a[blk * nf * nf..(blk + 1) * nf * nf];
-                for (r, &pr) in phi.iter().enumerate() {
-                    if pr == 0.0 {
-                        continue;
-                    }
-                    let row = &mut ab[r * nf..(r + 1) * nf];
-                    for (x, &pc) in row.iter_mut().zip(&phi) {
-                        *x += pr * pc;
-                    }
-                }
-                let r = d.reward[i];
-                for (x, &p) in b[blk * nf..(blk + 1) * nf].iter_mut().zip(&phi) {
-                    *x += r * p;
-                }
-            }
-            (a, b)
-        })
-        .collect();
     let mut a = DMatrix::<f64>::zeros(dim, dim);
     let mut b = DVector::<f64>::zeros(dim);
-    for (pa, pb) in parts {
-        for blk in 0..d.blocks {
-            for r in 0..nf {
-                for c in 0..nf {
-                    a[(blk * nf + r, blk * nf + c)] += pa[blk * nf * nf + r * nf + c];
-                }
-            }
-        }
-        b += DVector::from_vec(pb);
+    let by_block: Vec<Vec<usize>> = (0..d.blocks)
+        .map(|blk| {
+            (0..d.len())
+                .filter(|&i| d.block[i] as usize == blk)
+                .collect()
+        })
+        .collect();
+    let parts: Vec<(DMatrix<f64>, DVector<f64>)> = by_block
+        .par_iter()
+        .map(|idx| {
+            let xt = gather_t(&d.phi, nf, idx, |_| 1.0);
+            let r = DVector::from_iterator(idx.len(), idx.iter().map(|&i| d.reward[i]));
+            (cross(&xt, &xt), &xt * r)
+        })
+        .collect();
+    for (blk, (pa, pb)) in parts.into_iter().enumerate() {
+        a.view_mut((blk * nf, blk * nf), (nf, nf)).copy_from(&pa);
+        b.rows_mut(blk * nf, nf).copy_from(&pb);
     }
     Fixed { a, b }
 }
 
-/// `sum gamma phi phi'^T`, placed at (block, next block).
+/// `sum gamma phi phi'^T`, placed at (block, next block): one matrix product per pair
+/// of blocks, since each sample's features live in one block and its next features in
+/// one other. A dense accumulation over all `blocks x features` columns would cost
+/// `blocks^2` times as much.
 fn discounted_part(d: &LinearData, next: &crate::dataset::NextEval) -> DMatrix<f64> {
     let nf = d.features;
     let dim = nf * d.blocks;
-    let n = d.len();
-    let parts: Vec<Vec<f64>> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let mut m = vec![0f64; dim * dim];
-            let mut phi = vec![0f64; nf];
-            let mut nphi = vec![0f64; nf];
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let g = d.discount[i];
-                if g == 0.0 {
-                    continue;
-                }
-                let (blk, nblk) = (d.block[i] as usize, next.block[i] as usize);
-                for (p, &f) in phi.iter_mut().zip(d.phi(i)) {
-                    *p = g * f as f64;
-                }
-                for (p, &f) in nphi.iter_mut().zip(d.next_phi(next, i)) {
-                    *p = f as f64;
-                }
-                for (r, &pr) in phi.iter().enumerate() {
-                    if pr == 0.0 {
-                        continue;
-                    }
-                    let start = (blk * nf + r) * dim + nblk * nf;
-                    for (x, &pc) in m[start..start + nf].iter_mut().zip(&nphi) {
-                        *x += pr * pc;
-                    }
-                }
-            }
-            m
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); d.blocks * d.blocks];
+    for i in 0..d.len() {
+        if d.discount[i] != 0.0 {
+            groups[d.block[i] as usize * d.blocks + next.block[i] as usize].push(i);
+        }
+    }
+    let next_phi: &[f32] = match (&next.phi, &d.next) {
+        (Some(p), _) => p,
+        (None, crate::dataset::Next::Cached { phi, .. }) => phi,
+        (None, crate::dataset::Next::Scan { .. }) => &[],
+    };
+    let parts: Vec<Option<DMatrix<f64>>> = groups
+        .par_iter()
+        .map(|idx| {
+            (!idx.is_empty()).then(|| {
+                let xt = gather_t(&d.phi, nf, idx, |i| d.discount[i]);
+                let yt = gather_t(next_phi, nf, idx, |_| 1.0);
+                cross(&xt, &yt)
+            })
         })
         .collect();
     let mut m = DMatrix::<f64>::zeros(dim, dim);
-    for p in parts {
-        // Row-major partials into the column-major matrix.
-        for r in 0..dim {
-            for c in 0..dim {
-                m[(r, c)] += p[r * dim + c];
-            }
+    for (g, p) in parts.into_iter().enumerate() {
+        if let Some(p) = p {
+            let (blk, nblk) = (g / d.blocks, g % d.blocks);
+            m.view_mut((blk * nf, nblk * nf), (nf, nf)).copy_from(&p);
         }
     }
     m

@@ -122,7 +122,9 @@ fn draw_lines<DB: DrawingBackend>(
         .collect();
     let (x0, x1) = xs
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
     let (x0, x1) = if c.log_x {
         (x0.floor().min(x0 - 0.05), x1.ceil().max(x1 + 0.05))
     } else {
@@ -134,7 +136,9 @@ fn draw_lines<DB: DrawingBackend>(
             .iter()
             .flat_map(|s| s.points.iter().flat_map(|p| [p.2, p.3, p.1]))
             .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
         nice_range(a, b)
     });
     let mut chart = ChartBuilder::on(root)
@@ -149,7 +153,10 @@ fn draw_lines<DB: DrawingBackend>(
             if x >= 100.0 {
                 format!("{:.0}", x)
             } else if x >= 1.0 {
-                format!("{:.3}", x).trim_end_matches('0').trim_end_matches('.').to_string()
+                format!("{:.3}", x)
+                    .trim_end_matches('0')
+                    .trim_end_matches('.')
+                    .to_string()
             } else {
                 format!("{:.2}", x)
             }
@@ -174,7 +181,11 @@ fn draw_lines<DB: DrawingBackend>(
         .y_desc(c.y_label.as_str())
         .x_label_formatter(&fmt_x)
         .y_label_formatter(&fmt_y)
-        .x_labels(if c.log_x { (x1 - x0).round() as usize + 1 } else { 10 })
+        .x_labels(if c.log_x {
+            (x1 - x0).round() as usize + 1
+        } else {
+            10
+        })
         .light_line_style(RGBColor(235, 235, 235))
         .label_style(("sans-serif", 14))
         .draw()?;
@@ -184,7 +195,12 @@ fn draw_lines<DB: DrawingBackend>(
             .points
             .iter()
             .map(|p| (tx(p.0), p.3.min(y1).max(y0)))
-            .chain(s.points.iter().rev().map(|p| (tx(p.0), p.2.min(y1).max(y0))))
+            .chain(
+                s.points
+                    .iter()
+                    .rev()
+                    .map(|p| (tx(p.0), p.2.min(y1).max(y0))),
+            )
             .collect();
         if s.points.iter().any(|p| p.3 > p.2) {
             chart.draw_series(std::iter::once(Polygon::new(band, col.mix(0.18).filled())))?;
@@ -194,7 +210,10 @@ fn draw_lines<DB: DrawingBackend>(
             .draw_series(LineSeries::new(line.clone(), col.stroke_width(2)))?
             .label(s.name.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
-        chart.draw_series(line.iter().map(|&(x, y)| Circle::new((x, y), 3, col.filled())))?;
+        chart.draw_series(
+            line.iter()
+                .map(|&(x, y)| Circle::new((x, y), 3, col.filled())),
+        )?;
     }
     chart
         .configure_series_labels()
@@ -235,7 +254,10 @@ fn draw_hists<DB: DrawingBackend>(
             .draw()?;
         let col = color(i);
         chart.draw_series(frac.iter().enumerate().map(|(b, &f)| {
-            Rectangle::new([(p.edges[b], 0.0), (p.edges[b + 1], f)], col.mix(0.75).filled())
+            Rectangle::new(
+                [(p.edges[b], 0.0), (p.edges[b + 1], f)],
+                col.mix(0.75).filled(),
+            )
         }))?;
     }
     Ok(())

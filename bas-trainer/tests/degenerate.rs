@@ -26,14 +26,26 @@ fn sets() -> Vec<(&'static str, Samples)> {
         rows,
     };
     vec![
-        ("one sample", s(vec![t([0.1, 0.0], 10.0, -0.1, [0.11, 0.1], false)])),
-        ("identical samples", s(vec![t([0.1, 0.0], 10.0, -0.1, [0.11, 0.1], false); 50])),
+        (
+            "one sample",
+            s(vec![t([0.1, 0.0], 10.0, -0.1, [0.11, 0.1], false)]),
+        ),
+        (
+            "identical samples",
+            s(vec![t([0.1, 0.0], 10.0, -0.1, [0.11, 0.1], false); 50]),
+        ),
         (
             "no terminal transitions",
             s((0..40)
                 .map(|i| {
                     let x = i as f64 / 100.0;
-                    t([x, -x], 50.0 - 2.0 * i as f64, -x * x, [x + 0.01, -x], false)
+                    t(
+                        [x, -x],
+                        50.0 - 2.0 * i as f64,
+                        -x * x,
+                        [x + 0.01, -x],
+                        false,
+                    )
                 })
                 .collect()),
         ),
@@ -90,10 +102,16 @@ fn empty_and_mismatched_samples_are_refused() {
         action_dim: 1,
         rows: vec![],
     };
-    assert!(train(&empty, &cfg, &quiet).unwrap_err().to_string().contains("no transitions"));
+    assert!(train(&empty, &cfg, &quiet)
+        .unwrap_err()
+        .to_string()
+        .contains("no transitions"));
     let mut nan = sets().remove(0).1;
     nan.rows[0].reward = f64::NAN;
-    assert!(train(&nan, &cfg, &quiet).unwrap_err().to_string().contains("NaN"));
+    assert!(train(&nan, &cfg, &quiet)
+        .unwrap_err()
+        .to_string()
+        .contains("NaN"));
     let car = TrainConfig::new(Domain::CarOnHill, Algo::Lspi, ControllerChoice::Bas);
     let mut three = sets().remove(0).1;
     three.state_dim = 3;
@@ -101,7 +119,10 @@ fn empty_and_mismatched_samples_are_refused() {
         r.state.push(0.0);
         r.next.push(0.0);
     }
-    assert!(train(&three, &car, &quiet).unwrap_err().to_string().contains("state"));
+    assert!(train(&three, &car, &quiet)
+        .unwrap_err()
+        .to_string()
+        .contains("state"));
 }
 
 /// Killing a run while it writes leaves either no file or the complete one, never a
@@ -113,7 +134,14 @@ fn an_interrupted_run_leaves_no_truncated_file() {
     let out = dir.path().join("big.csv");
     let job = || {
         std::process::Command::new(env!("CARGO_BIN_EXE_bas-trainer"))
-            .args(["collect", "--domain", "pendulum", "--episodes", "30000", "--out"])
+            .args([
+                "collect",
+                "--domain",
+                "pendulum",
+                "--episodes",
+                "30000",
+                "--out",
+            ])
             .arg(&out)
             .stderr(std::process::Stdio::null())
             .spawn()
@@ -148,6 +176,9 @@ fn an_interrupted_run_leaves_no_truncated_file() {
             break;
         }
     }
-    assert!(caught_mid_write, "never interrupted a write; the test needs a slower job");
+    assert!(
+        caught_mid_write,
+        "never interrupted a write; the test needs a slower job"
+    );
     assert!(!out.exists(), "a killed run left {}", out.display());
 }

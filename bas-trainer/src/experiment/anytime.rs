@@ -63,7 +63,12 @@ impl Protocol {
         // The same controller as the pendulum experiment's `bas/lspi` of this repetition.
         let train_seed = derive_seed(self.common.seed, "pendulum-train", &[job.rep as u64]);
         let test_seed = derive_seed(self.common.seed, "pendulum-test", &[job.rep as u64]);
-        let trained = train_random(&cfg, self.train_episodes, train_seed, &indicatif::ProgressBar::hidden())?;
+        let trained = train_random(
+            &cfg,
+            self.train_episodes,
+            train_seed,
+            &indicatif::ProgressBar::hidden(),
+        )?;
         let bits = cfg.bits as u32;
         let ctl = Controller::new(Policy::new_checked(&trained.blob)?);
         let mut out = Vec::new();
@@ -77,7 +82,13 @@ impl Protocol {
             )?;
             for k in 0..=bits {
                 let budget = ctl.budget_for(k);
-                let r = evaluate(&trained, plant.as_ref(), self.common.test_episodes, budget, test_seed)?;
+                let r = evaluate(
+                    &trained,
+                    plant.as_ref(),
+                    self.common.test_episodes,
+                    budget,
+                    test_seed,
+                )?;
                 out.push(
                     Record::new(job, "anytime", &format!("bas/lspi @ {noise} N"), k as f64)
                         .with_report(&r)
@@ -89,7 +100,12 @@ impl Protocol {
     }
 
     /// Plots and headline.
-    pub fn finish(&self, _records: &[Record], agg: &Aggregate, dir: &Path) -> Result<Vec<Headline>> {
+    pub fn finish(
+        &self,
+        _records: &[Record],
+        agg: &Aggregate,
+        dir: &Path,
+    ) -> Result<Vec<Headline>> {
         let n = self.common.reps;
         let chart = |metric: &str, title: String, y: &str, scale: f64| LineChart {
             title,
@@ -105,27 +121,51 @@ impl Protocol {
                     points: agg
                         .curve("anytime", s, metric)
                         .into_iter()
-                        .map(|(x, st)| (x, scale * st.mean, scale * (st.mean - st.ci95), scale * (st.mean + st.ci95)))
+                        .map(|(x, st)| {
+                            (
+                                x,
+                                scale * st.mean,
+                                scale * (st.mean - st.ci95),
+                                scale * (st.mean + st.ci95),
+                            )
+                        })
                         .collect(),
                 })
                 .collect(),
         };
         plot::line_chart(
             &dir.join("return_vs_budget"),
-            &chart("return", format!("Anytime BAS (pendulum, LSPI): total reward vs budget ({n} reps, 95% CI)"), "total reward per test episode", 1.0),
+            &chart(
+                "return",
+                format!("Anytime BAS (pendulum, LSPI): total reward vs budget ({n} reps, 95% CI)"),
+                "total reward per test episode",
+                1.0,
+            ),
         )?;
-        let mut c = chart("success", format!("Anytime BAS (pendulum): success vs budget ({n} reps)"), "success rate (%)", 100.0);
+        let mut c = chart(
+            "success",
+            format!("Anytime BAS (pendulum): success vs budget ({n} reps)"),
+            "success rate (%)",
+            100.0,
+        );
         c.y_range = Some((-2.0, 102.0));
         plot::line_chart(&dir.join("success_vs_budget"), &c)?;
         plot::line_chart(
             &dir.join("force_vs_budget"),
-            &chart("abs_action", format!("Anytime BAS (pendulum): mean |F| vs budget ({n} reps)"), "mean |F| (N)", 1.0),
+            &chart(
+                "abs_action",
+                format!("Anytime BAS (pendulum): mean |F| vs budget ({n} reps)"),
+                "mean |F| (N)",
+                1.0,
+            ),
         )?;
         let mut rows = Vec::new();
         for s in agg.series("anytime") {
             for (k, st) in agg.curve("anytime", &s, "success") {
                 let ret = agg.stat("anytime", &s, k, "return");
-                let cyc = agg.stat("anytime", &s, k, "budget_cycles").map_or(0.0, |c| c.mean);
+                let cyc = agg
+                    .stat("anytime", &s, k, "budget_cycles")
+                    .map_or(0.0, |c| c.mean);
                 rows.push(Headline::new(
                     format!("{s}: {k:.0} bits ({cyc:.0} cycles)"),
                     "not plotted",

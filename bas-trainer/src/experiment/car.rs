@@ -20,7 +20,7 @@ use firmware_sim::plants::{build, Domain, Plant, PlantConfig};
 use serde::{Deserialize, Serialize};
 
 use super::stats::Aggregate;
-use super::{deterministic_tests, derive_seed, evaluate_full, Common, Headline, Job, Record};
+use super::{derive_seed, deterministic_tests, evaluate_full, Common, Headline, Job, Record};
 use crate::error::Result;
 use crate::fqi::FqiConfig;
 use crate::plot::{self, LineChart, Series};
@@ -59,7 +59,7 @@ impl Protocol {
                     test_episodes: 1,
                     seed: 0,
                 },
-                periods: vec![(0.5, 10)],
+                periods: vec![(0.5, 20)],
                 samples: vec![100, 300, 1000],
                 controllers: vec!["bas".into(), "discrete:2".into()],
                 n_trees: 10,
@@ -70,11 +70,11 @@ impl Protocol {
             Protocol {
                 common: Common {
                     quick: false,
-                    reps: 20,
+                    reps: 10,
                     test_episodes: 1,
                     seed: 0,
                 },
-                periods: vec![(0.1, 50), (0.5, 12)],
+                periods: vec![(0.1, 40), (0.5, 20)],
                 samples: vec![100, 300, 1000, 3000, 10000],
                 controllers: vec!["bas".into(), "discrete:2".into()],
                 n_trees: 50,
@@ -85,7 +85,11 @@ impl Protocol {
     }
 
     fn dims(&self) -> (usize, usize, usize) {
-        (self.periods.len(), self.controllers.len(), self.samples.len())
+        (
+            self.periods.len(),
+            self.controllers.len(),
+            self.samples.len(),
+        )
     }
 
     /// One job per (repetition, period, controller, samples).
@@ -145,7 +149,11 @@ impl Protocol {
             iterations: self.iterations(choice, horizon),
             ..FqiConfig::default()
         };
-        cfg.seed = derive_seed(self.common.seed, "car-trees", &[job.rep as u64, p as u64, c as u64, s as u64]);
+        cfg.seed = derive_seed(
+            self.common.seed,
+            "car-trees",
+            &[job.rep as u64, p as u64, c as u64, s as u64],
+        );
         let plant = cfg.build_plant()?;
         let set = cfg.action_set(plant.as_ref())?;
         let seed = derive_seed(self.common.seed, "car-train", &[job.rep as u64, p as u64]);
@@ -157,13 +165,29 @@ impl Protocol {
         } else {
             self.common.test_episodes
         };
-        let r = evaluate_full(&trained, test.as_ref(), tests, derive_seed(self.common.seed, "car-test", &[job.rep as u64]))?;
+        let r = evaluate_full(
+            &trained,
+            test.as_ref(),
+            tests,
+            derive_seed(self.common.seed, "car-test", &[job.rep as u64]),
+        )?;
         let mut rec = Record::new(job, "learning", &Self::series(ctl, period), n as f64)
             .with_report(&r)
-            .with("fqi_iterations", trained.report.fqi.as_ref().map_or(0, |f| f.iterations) as f64);
-        let goal_steps: Vec<f64> = r.episodes.iter().filter(|e| e.success).map(|e| e.steps as f64).collect();
+            .with(
+                "fqi_iterations",
+                trained.report.fqi.as_ref().map_or(0, |f| f.iterations) as f64,
+            );
+        let goal_steps: Vec<f64> = r
+            .episodes
+            .iter()
+            .filter(|e| e.success)
+            .map(|e| e.steps as f64)
+            .collect();
         if !goal_steps.is_empty() {
-            rec = rec.with("steps_to_goal", goal_steps.iter().sum::<f64>() / goal_steps.len() as f64);
+            rec = rec.with(
+                "steps_to_goal",
+                goal_steps.iter().sum::<f64>() / goal_steps.len() as f64,
+            );
         }
         Ok(vec![rec])
     }
@@ -185,7 +209,14 @@ impl Protocol {
                     points: agg
                         .curve("learning", s, metric)
                         .into_iter()
-                        .map(|(x, st)| (x, scale * st.mean, scale * (st.mean - st.ci95), scale * (st.mean + st.ci95)))
+                        .map(|(x, st)| {
+                            (
+                                x,
+                                scale * st.mean,
+                                scale * (st.mean - st.ci95),
+                                scale * (st.mean + st.ci95),
+                            )
+                        })
                         .collect(),
                 })
                 .collect(),
@@ -228,7 +259,9 @@ impl Protocol {
                         .filter(|r| r.series == series && r.x == s as f64)
                         .filter_map(|r| r.metrics.get("steps_to_goal").copied())
                         .collect();
-                    let succ = agg.stat("learning", &series, s as f64, "success").map_or(f64::NAN, |s| s.mean);
+                    let succ = agg
+                        .stat("learning", &series, s as f64, "success")
+                        .map_or(f64::NAN, |s| s.mean);
                     let ours = if steps.is_empty() {
                         format!("never reached the goal (success {:.0}%)", 100.0 * succ)
                     } else {

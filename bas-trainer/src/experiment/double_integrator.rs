@@ -18,7 +18,7 @@ use firmware_sim::plants::{build, Domain, PlantConfig};
 use serde::{Deserialize, Serialize};
 
 use super::stats::Aggregate;
-use super::{deterministic_tests, derive_seed, evaluate_full, pm, Common, Headline, Job, Record};
+use super::{derive_seed, deterministic_tests, evaluate_full, pm, Common, Headline, Job, Record};
 use crate::error::Result;
 use crate::plot::{self, LineChart, Series};
 use crate::{train_random, Algo, TrainConfig};
@@ -59,9 +59,15 @@ impl Protocol {
                     seed: 0,
                 },
                 curve_episodes: vec![10, 20, 50, 100, 200, 500, 1000, 2000],
-                controllers: ["bas", "discrete:3", "discrete:5", "discrete:9", "exhaustive:256"]
-                    .map(String::from)
-                    .to_vec(),
+                controllers: [
+                    "bas",
+                    "discrete:3",
+                    "discrete:5",
+                    "discrete:9",
+                    "exhaustive:256",
+                ]
+                .map(String::from)
+                .to_vec(),
             }
         }
     }
@@ -136,7 +142,12 @@ impl Protocol {
     }
 
     /// Plots and headline.
-    pub fn finish(&self, _records: &[Record], agg: &Aggregate, dir: &Path) -> Result<Vec<Headline>> {
+    pub fn finish(
+        &self,
+        _records: &[Record],
+        agg: &Aggregate,
+        dir: &Path,
+    ) -> Result<Vec<Headline>> {
         let n = self.common.reps;
         let chart = |metric: &str, title: String, y: &str, scale: f64| LineChart {
             title,
@@ -152,7 +163,14 @@ impl Protocol {
                     points: agg
                         .curve("learning", s, metric)
                         .into_iter()
-                        .map(|(x, st)| (x, scale * st.mean, scale * (st.mean - st.ci95), scale * (st.mean + st.ci95)))
+                        .map(|(x, st)| {
+                            (
+                                x,
+                                scale * st.mean,
+                                scale * (st.mean - st.ci95),
+                                scale * (st.mean + st.ci95),
+                            )
+                        })
                         .collect(),
                 })
                 .collect(),
@@ -189,7 +207,10 @@ impl Protocol {
                 format!(
                     "{} (success {:.0}%)",
                     pm(agg.stat("learning", ctl, emax, "return"), 2),
-                    100.0 * agg.stat("learning", ctl, emax, "success").map_or(f64::NAN, |s| s.mean)
+                    100.0
+                        * agg
+                            .stat("learning", ctl, emax, "success")
+                            .map_or(f64::NAN, |s| s.mean)
                 ),
             ));
         }
@@ -200,10 +221,17 @@ impl Protocol {
                     .iter()
                     .map(|c| format!("{c} {}", pm(agg.stat("learning", c, e as f64, "return"), 1)))
                     .collect();
-                rows.push(Headline::new("total reward at 100 episodes", "BAS best", cells.join("; ")));
+                rows.push(Headline::new(
+                    "total reward at 100 episodes",
+                    "BAS best",
+                    cells.join("; "),
+                ));
             }
         }
-        let ex = self.controllers.iter().find(|c| c.starts_with("exhaustive"));
+        let ex = self
+            .controllers
+            .iter()
+            .find(|c| c.starts_with("exhaustive"));
         if let (Some(ex), true) = (ex, self.controllers.iter().any(|c| c == "bas")) {
             let get = |s: &str, m: &str| agg.stat("cost", s, 0.0, m).map(|s| s.mean);
             if let (Some(qb), Some(qe), Some(bb), Some(be), Some(cb), Some(ce)) = (

@@ -173,7 +173,11 @@ pub struct Headline {
 
 impl Headline {
     /// A row.
-    pub fn new(quantity: impl Into<String>, paper: impl Into<String>, ours: impl Into<String>) -> Self {
+    pub fn new(
+        quantity: impl Into<String>,
+        paper: impl Into<String>,
+        ours: impl Into<String>,
+    ) -> Self {
         Headline {
             quantity: quantity.into(),
             paper: paper.into(),
@@ -184,7 +188,12 @@ impl Headline {
 
 /// Prints rows as an aligned table.
 pub fn format_table(title: &str, rows: &[Headline]) -> String {
-    let w0 = rows.iter().map(|r| r.quantity.len()).max().unwrap_or(0).max(8);
+    let w0 = rows
+        .iter()
+        .map(|r| r.quantity.len())
+        .max()
+        .unwrap_or(0)
+        .max(8);
     let w1 = rows.iter().map(|r| r.paper.len()).max().unwrap_or(0).max(5);
     let mut s = format!("== {title} ==\n");
     s += &format!("{:<w0$}  {:<w1$}  {}\n", "quantity", "paper", "ours");
@@ -207,7 +216,13 @@ impl Protocol {
 
     /// The protocol of experiment `name`: the paper's, or the quick preset; then the
     /// overrides.
-    pub fn of(name: &str, quick: bool, reps: Option<usize>, test_episodes: Option<usize>, seed: u64) -> Result<Self> {
+    pub fn of(
+        name: &str,
+        quick: bool,
+        reps: Option<usize>,
+        test_episodes: Option<usize>,
+        seed: u64,
+    ) -> Result<Self> {
         let mut p = match name {
             "pendulum" => Protocol::Pendulum(pendulum::Protocol::preset(quick)),
             "double-integrator" => {
@@ -230,7 +245,9 @@ impl Protocol {
         }
         if let Some(t) = test_episodes {
             if t == 0 {
-                return Err(TrainError::Config("--test-episodes must be at least 1".into()));
+                return Err(TrainError::Config(
+                    "--test-episodes must be at least 1".into(),
+                ));
             }
             c.test_episodes = t;
         }
@@ -355,7 +372,12 @@ pub fn evaluate(
 }
 
 /// [`evaluate`] with an unlimited budget.
-pub fn evaluate_full(trained: &Trained, plant: &dyn Plant, episodes: usize, seed: u64) -> Result<Report> {
+pub fn evaluate_full(
+    trained: &Trained,
+    plant: &dyn Plant,
+    episodes: usize,
+    seed: u64,
+) -> Result<Report> {
     evaluate(trained, plant, episodes, UNLIMITED, seed)
 }
 
@@ -366,9 +388,11 @@ pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
     }
     let pb = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
     pb.set_style(
-        ProgressStyle::with_template("{prefix:>18} [{bar:30}] {pos}/{len} jobs {elapsed_precise} (eta {eta}) {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{prefix:>18} [{bar:30}] {pos}/{len} jobs {elapsed_precise} (eta {eta}) {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     pb.set_prefix(what.to_string());
     pb
@@ -381,7 +405,12 @@ pub fn run_jobs(protocol: &Protocol, jobs: &[Job]) -> Result<Vec<Record>> {
         .par_iter()
         .map(|j| {
             let r = protocol.run_job(j).map_err(|e| {
-                TrainError::Learning(format!("{} job {} ({}): {e}", protocol.name(), j.index, j.label))
+                TrainError::Learning(format!(
+                    "{} job {} ({}): {e}",
+                    protocol.name(),
+                    j.index,
+                    j.label
+                ))
             });
             pb.inc(1);
             r
@@ -446,7 +475,18 @@ pub fn run_experiment(args: &ExperimentArgs) -> Result<()> {
                     dir.join(s.file_name()).display()
                 ),
                 None => {
-                    print!("{}", format_table(&format!("{} ({} reps{})", p.name(), p.common().reps, if p.common().quick { ", quick" } else { "" }), &rows));
+                    print!(
+                        "{}",
+                        format_table(
+                            &format!(
+                                "{} ({} reps{})",
+                                p.name(),
+                                p.common().reps,
+                                if p.common().quick { ", quick" } else { "" }
+                            ),
+                            &rows
+                        )
+                    );
                     println!(
                         "({:.1} s; outputs in {})\n",
                         t0.elapsed().as_secs_f64(),
@@ -521,7 +561,10 @@ impl FromStr for Protocol {
 }
 
 /// Parses a series name `controller[/algo]` (e.g. `bas/fqi`, `discrete:3`).
-pub fn parse_series(s: &str, default: crate::Algo) -> Result<(crate::presets::ControllerChoice, crate::Algo)> {
+pub fn parse_series(
+    s: &str,
+    default: crate::Algo,
+) -> Result<(crate::presets::ControllerChoice, crate::Algo)> {
     match s.split_once('/') {
         Some((c, a)) => Ok((c.parse()?, a.parse()?)),
         None => Ok((s.parse()?, default)),
@@ -540,10 +583,22 @@ pub fn deterministic_tests(plant: &dyn Plant) -> bool {
     if a != b {
         return false;
     }
-    let act: Vec<f64> = (0..plant.action_dim()).map(|i| plant.action_range(i).1 * 0.3).collect();
+    let act: Vec<f64> = (0..plant.action_dim())
+        .map(|i| plant.action_range(i).1 * 0.3)
+        .collect();
     let mut n1 = [0f64; firmware_sim::plants::MAX_STATE];
     let mut n2 = [0f64; firmware_sim::plants::MAX_STATE];
-    plant.step(&a[..sd], &act, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1), &mut n1[..sd]);
-    plant.step(&a[..sd], &act, &mut rand_chacha::ChaCha8Rng::seed_from_u64(2), &mut n2[..sd]);
+    plant.step(
+        &a[..sd],
+        &act,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
+        &mut n1[..sd],
+    );
+    plant.step(
+        &a[..sd],
+        &act,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(2),
+        &mut n2[..sd],
+    );
     n1 == n2
 }

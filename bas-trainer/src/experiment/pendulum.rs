@@ -66,9 +66,15 @@ impl Protocol {
                 noise_levels: vec![0.0, 10.0, 20.0, 30.0],
                 robustness,
                 curve_episodes: vec![20, 100, 1000],
-                curve_controllers: ["bas", "discrete:3", "discrete:9", "exhaustive:3", "exhaustive:9"]
-                    .map(String::from)
-                    .to_vec(),
+                curve_controllers: [
+                    "bas",
+                    "discrete:3",
+                    "discrete:9",
+                    "exhaustive:3",
+                    "exhaustive:9",
+                ]
+                .map(String::from)
+                .to_vec(),
                 fqi_iterations: 400,
             }
         } else {
@@ -105,7 +111,8 @@ impl Protocol {
     /// One job per (repetition, robustness controller) and per (repetition, curve
     /// controller, episode count).
     pub fn jobs(&self) -> Vec<Job> {
-        let per_rep = self.robustness.len() + self.curve_controllers.len() * self.curve_episodes.len();
+        let per_rep =
+            self.robustness.len() + self.curve_controllers.len() * self.curve_episodes.len();
         let mut jobs = Vec::new();
         for rep in 0..self.common.reps {
             for task in 0..per_rep {
@@ -163,7 +170,12 @@ impl Protocol {
                         period: None,
                     },
                 )?;
-                let r = evaluate_full(&trained, plant.as_ref(), self.common.test_episodes, test_seed)?;
+                let r = evaluate_full(
+                    &trained,
+                    plant.as_ref(),
+                    self.common.test_episodes,
+                    test_seed,
+                )?;
                 let mut rec = Record::new(job, "robustness", series, noise).with_report(&r);
                 if noise == 10.0 || noise == 20.0 {
                     rec.hist = Some(r.histogram[0].counts.clone());
@@ -183,7 +195,12 @@ impl Protocol {
                     period: None,
                 },
             )?;
-            let r = evaluate_full(&trained, plant.as_ref(), self.common.test_episodes, test_seed)?;
+            let r = evaluate_full(
+                &trained,
+                plant.as_ref(),
+                self.common.test_episodes,
+                test_seed,
+            )?;
             out.push(
                 Record::new(job, "learning", ctl, episodes as f64)
                     .with_report(&r)
@@ -220,7 +237,11 @@ impl Protocol {
             })
             .collect();
         if !panels.is_empty() {
-            plot::histograms(&dir.join("force_histograms"), &panels, "applied force F (N)")?;
+            plot::histograms(
+                &dir.join("force_histograms"),
+                &panels,
+                "applied force F (N)",
+            )?;
             let mut w = String::from("noise,bin_lo,bin_hi,count\n");
             for (p, noise) in panels.iter().zip([10, 20]) {
                 for (b, c) in p.counts.iter().enumerate() {
@@ -229,30 +250,42 @@ impl Protocol {
             }
             crate::atomic::write(&dir.join("force_histograms.csv"), w.as_bytes())?;
         }
-        let chart = |group: &str, metric: &str, title: &str, x: &str, y: &str, log_x: bool, scale: f64| LineChart {
-            title: title.into(),
-            x_label: x.into(),
-            y_label: y.into(),
-            log_x,
-            y_range: None,
-            series: agg
-                .series(group)
-                .iter()
-                .map(|s| Series {
-                    name: s.clone(),
-                    points: agg
-                        .curve(group, s, metric)
-                        .into_iter()
-                        .map(|(x, st)| (x, scale * st.mean, scale * (st.mean - st.ci95), scale * (st.mean + st.ci95)))
+        let chart =
+            |group: &str, metric: &str, title: &str, x: &str, y: &str, log_x: bool, scale: f64| {
+                LineChart {
+                    title: title.into(),
+                    x_label: x.into(),
+                    y_label: y.into(),
+                    log_x,
+                    y_range: None,
+                    series: agg
+                        .series(group)
+                        .iter()
+                        .map(|s| Series {
+                            name: s.clone(),
+                            points: agg
+                                .curve(group, s, metric)
+                                .into_iter()
+                                .map(|(x, st)| {
+                                    (
+                                        x,
+                                        scale * st.mean,
+                                        scale * (st.mean - st.ci95),
+                                        scale * (st.mean + st.ci95),
+                                    )
+                                })
+                                .collect(),
+                        })
                         .collect(),
-                })
-                .collect(),
-        };
+                }
+            };
         let n = self.common.reps;
         let mut c = chart(
             "robustness",
             "success",
-            &format!("Pendulum: success vs test noise (trained at 10 N; {n} reps, mean and 95% CI)"),
+            &format!(
+                "Pendulum: success vs test noise (trained at 10 N; {n} reps, mean and 95% CI)"
+            ),
             "actuator noise half-width (N)",
             "success rate (%)",
             false,
@@ -334,7 +367,11 @@ impl Protocol {
         for s in &self.robustness {
             rows.push(Headline::new(
                 format!("success at 10 N noise, {s}"),
-                if s.starts_with("bas") { "~100% (balanced)" } else { "-" },
+                if s.starts_with("bas") {
+                    "~100% (balanced)"
+                } else {
+                    "-"
+                },
                 pct(agg.stat("robustness", s, 10.0, "success")),
             ));
         }

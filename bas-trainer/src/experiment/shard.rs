@@ -73,7 +73,12 @@ pub struct Partial {
 const FORMAT: &str = "bas-trainer-partial-1";
 
 /// Writes a shard's partial result into `dir`.
-pub fn write_partial(dir: &Path, protocol: &Protocol, shard: Shard, records: &[Record]) -> Result<()> {
+pub fn write_partial(
+    dir: &Path,
+    protocol: &Protocol,
+    shard: Shard,
+    records: &[Record],
+) -> Result<()> {
     let p = Partial {
         format: FORMAT.into(),
         protocol: protocol.clone(),
@@ -134,17 +139,24 @@ pub fn merge_partials(paths: &[PathBuf]) -> Result<Vec<(Protocol, Vec<Record>)>>
         find_partials(p, &mut files)?;
     }
     if files.is_empty() {
-        return Err(TrainError::Config("merge: no partial-K-of-N.json files found".into()));
+        return Err(TrainError::Config(
+            "merge: no partial-K-of-N.json files found".into(),
+        ));
     }
     files.sort();
     files.dedup();
     let mut by: BTreeMap<&'static str, Vec<(PathBuf, Partial)>> = BTreeMap::new();
     for f in files {
         let text = std::fs::read_to_string(&f).map_err(|e| TrainError::io(&f, e))?;
-        let p: Partial = serde_json::from_str(&text)
-            .map_err(|e| TrainError::Config(format!("{}: not a partial result: {e}", f.display())))?;
+        let p: Partial = serde_json::from_str(&text).map_err(|e| {
+            TrainError::Config(format!("{}: not a partial result: {e}", f.display()))
+        })?;
         if p.format != FORMAT {
-            return Err(TrainError::Config(format!("{}: unknown format '{}'", f.display(), p.format)));
+            return Err(TrainError::Config(format!(
+                "{}: unknown format '{}'",
+                f.display(),
+                p.format
+            )));
         }
         by.entry(p.protocol.name()).or_default().push((f, p));
     }
@@ -209,7 +221,11 @@ pub fn run_merge(args: &MergeArgs) -> Result<()> {
         print!(
             "{}",
             format_table(
-                &format!("{} ({} reps, merged)", protocol.name(), protocol.common().reps),
+                &format!(
+                    "{} ({} reps, merged)",
+                    protocol.name(),
+                    protocol.common().reps
+                ),
                 &rows
             )
         );

@@ -28,9 +28,9 @@ pub struct Stat {
 /// Two-sided 97.5% quantile of Student's t with `df` degrees of freedom.
 pub fn t975(df: usize) -> f64 {
     const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-        2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
     ];
     match df {
         0 => f64::INFINITY,
@@ -54,7 +54,11 @@ impl Stat {
         } else {
             0.0
         };
-        let ci95 = if n > 1 { t975(n - 1) * sd / (n as f64).sqrt() } else { 0.0 };
+        let ci95 = if n > 1 {
+            t975(n - 1) * sd / (n as f64).sqrt()
+        } else {
+            0.0
+        };
         Some(Stat {
             n,
             mean,
@@ -98,7 +102,8 @@ impl Aggregate {
 
     /// A metric's statistics at `(group, series, x)`.
     pub fn stat(&self, group: &str, series: &str, x: f64, metric: &str) -> Option<&Stat> {
-        self.get(group, series, x).and_then(|p| p.metrics.get(metric))
+        self.get(group, series, x)
+            .and_then(|p| p.metrics.get(metric))
     }
 
     /// The series of `group`, in order.
@@ -137,7 +142,9 @@ pub fn aggregate(records: &[Record]) -> Aggregate {
         };
         // Order x numerically: the bits of a non-negative f64 sort like the value.
         let xk = if r.x >= 0.0 { r.x.to_bits() } else { 0 };
-        let e = by.entry((gi, xk)).or_insert_with(|| (r.x, BTreeMap::new(), 0));
+        let e = by
+            .entry((gi, xk))
+            .or_insert_with(|| (r.x, BTreeMap::new(), 0));
         e.2 += 1;
         for (m, v) in &r.metrics {
             e.1.entry(m.clone()).or_default().push(*v);
@@ -164,7 +171,9 @@ pub fn aggregate(records: &[Record]) -> Aggregate {
 pub fn write_curves_csv(agg: &Aggregate, path: &Path) -> Result<()> {
     crate::atomic::write_with(path, |w| {
         let mut out = csv::Writer::from_writer(w);
-        out.write_record(["group", "series", "x", "metric", "n", "mean", "sd", "ci95", "min", "max"])?;
+        out.write_record([
+            "group", "series", "x", "metric", "n", "mean", "sd", "ci95", "min", "max",
+        ])?;
         for p in &agg.points {
             for (m, s) in &p.metrics {
                 out.write_record([
