@@ -192,11 +192,96 @@ impl<'a> Rbf<'a> {
     /// (which come first) reused across the centres that share them. The radial
     /// function is `exp(r / -(2 sigma^2))`, which is `exp(-r / (2 sigma^2))` bit for bit
     /// (IEEE-754 division is sign-symmetric).
+    ///
+    /// When all levels fit in [`SQ_CAP`] (and `z` holds every input), the squared
+    /// differences `(z_i - level)^2` are first tabulated once per call, so a centre
+    /// costs a table load and an addition; otherwise they are computed as needed.
     #[inline]
     fn for_each_feature(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
         if self.constant {
             f(1.0);
         }
+        if self.levels.len() <= SQ_CAP && z.len() >= self.counts().len() {
+            self.tabulated(z, kernel, f);
+        } else {
+            self.direct(z, kernel, f);
+        }
+    }
+
+    /// [`for_each_feature`](Self::for_each_feature)'s centres from a table of squared
+    /// differences.
+    #[inline]
+    fn tabulated(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
+        let counts = self.counts();
+        let Some((&last_count, outer)) = counts.split_last() else {
+            return;
+        };
+        let n_outer = outer.len();
+        let mut sq = [0f32; SQ_CAP];
+        let mut start = [0usize; MAX_INPUTS];
+        {
+            let mut levels = self.levels.iter();
+            let mut k = 0usize;
+            for ((&x, &c), s) in z.iter().zip(counts).zip(start.iter_mut()) {
+                *s = k;
+                for _ in 0..c {
+                    let d = x - levels.next().unwrap_or(0.0);
+                    if let Some(t) = sq.get_mut(k) {
+                        *t = d * d;
+                    }
+                    k += 1;
+                }
+            }
+        }
+        let last_start = start.get(n_outer).copied().unwrap_or(0);
+        let last = sq
+            .get(last_start..last_start + last_count as usize)
+            .unwrap_or(&[]);
+        let neg_two_s2 = -(2.0 * self.sigma * self.sigma);
+        let mut idx = [0u8; MAX_INPUTS];
+        let mut partial = [0f32; MAX_INPUTS + 1];
+        let mut from = 0usize;
+        loop {
+            for i in from..n_outer {
+                let p = partial.get(i).copied().unwrap_or(0.0);
+                let at = start.get(i).copied().unwrap_or(0) + idx.get(i).copied().unwrap_or(0) as usize;
+                let t = sq.get(at).copied().unwrap_or(0.0);
+                if let Some(slot) = partial.get_mut(i + 1) {
+                    *slot = p + t;
+                }
+            }
+            let base = partial.get(n_outer).copied().unwrap_or(0.0);
+            for &t in last {
+                let r2 = base + t;
+                let r = match self.kernel {
+                    RbfKernel::Distance => kernel.sqrt(r2),
+                    RbfKernel::Gaussian => r2,
+                };
+                f(kernel.exp(r / neg_two_s2));
+            }
+            let mut i = n_outer;
+            loop {
+                if i == 0 {
+                    return;
+                }
+                i -= 1;
+                let (Some(d), Some(&c)) = (idx.get_mut(i), counts.get(i)) else {
+                    return;
+                };
+                *d += 1;
+                if *d < c {
+                    break;
+                }
+                *d = 0;
+            }
+            from = i;
+        }
+    }
+
+    /// [`for_each_feature`](Self::for_each_feature)'s centres, computing each squared
+    /// difference when its digit moves.
+    #[inline(never)]
+    fn direct(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
         let counts = self.counts();
         let Some((&last_count, outer)) = counts.split_last() else {
             return;
@@ -569,6 +654,9 @@ impl Basis<'_> {
     }
 }
 
+/// Most levels (over all inputs) of an RBF grid whose squared differences are tabulated.
+pub(crate) const SQ_CAP: usize = 32;
+
 /// Features buffered before their weights are applied, per block.
 const CHUNK: usize = 32;
 
@@ -608,36 +696,36 @@ impl<'o, 'w> Chunked<'o, 'w> {
         }
         self.n += 1;
         if self.n >= CHUNK {
-            self.flush();
+            dot_chunk(self.out, self.weights, self.features, &self.buf, self.j);
+            self.j += CHUNK;
+            self.n = 0;
         }
-    }
-
-    #[inline(never)]
-    fn flush(&mut self) {
-        let phis = self.buf.get(..self.n).unwrap_or(&[]);
-        let stride = self.features.saturating_mul(4);
-        let mut off = self.j.saturating_mul(4);
-        for o in self.out.iter_mut() {
-            let end = off.saturating_add(phis.len() * 4);
-            let w = self.weights.get(off..end).unwrap_or(&[]);
-            let mut acc = *o;
-            for (c, &phi) in w.chunks_exact(4).zip(phis) {
-                if let &[a, b, c, d] = c {
-                    acc += f32::from_le_bytes([a, b, c, d]) * phi;
-                }
-            }
-            *o = acc;
-            off = off.saturating_add(stride);
-        }
-        self.j += self.n;
-        self.n = 0;
     }
 
     #[inline]
-    fn finish(mut self) {
-        if self.n > 0 {
-            self.flush();
+    fn finish(self) {
+        if let Some(phis) = self.buf.get(..self.n) {
+            dot_chunk(self.out, self.weights, self.features, phis, self.j);
         }
+    }
+}
+
+/// Adds features `j..j + phis.len()` times their weights to every block's running sum.
+#[inline(never)]
+fn dot_chunk(out: &mut [f32], weights: &[u8], features: usize, phis: &[f32], j: usize) {
+    let stride = features.saturating_mul(4);
+    let mut off = j.saturating_mul(4);
+    for o in out.iter_mut() {
+        let end = off.saturating_add(phis.len() * 4);
+        let w = weights.get(off..end).unwrap_or(&[]);
+        let mut acc = *o;
+        for (c, &phi) in w.chunks_exact(4).zip(phis) {
+            if let &[a, b, c, d] = c {
+                acc += f32::from_le_bytes([a, b, c, d]) * phi;
+            }
+        }
+        *o = acc;
+        off = off.saturating_add(stride);
     }
 }
 
@@ -764,6 +852,14 @@ mod test {
         grid.weights = (0..2 * 71)
             .map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.07)
             .collect();
+        v.push(grid.clone());
+        // More levels than SQ_CAP: the direct path.
+        if let BasisSpec::Rbf { levels, .. } = &mut grid.basis {
+            *levels = (0..3)
+                .map(|i| (0..12).map(|l| (l as f32 - 5.5) * (0.2 + 0.05 * i as f32)).collect())
+                .collect();
+        }
+        grid.weights = (0..2 * 1729).map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.07).collect();
         v.push(grid);
         v
     }

@@ -1,0 +1,64 @@
+//! Plant steps per second, and 8-bit pendulum BAS decisions per second in the closed
+//! loop with the plant (a policy trained by `bas-trainer demo`, committed beside this
+//! file: 1,000 random episodes, LSPI, seed 1).
+//!
+//! `cargo bench -p firmware-sim --bench closed_loop`
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use rand::SeedableRng;
+
+use bas_runtime::{Controller, Policy};
+use firmware_sim::closed_loop::{run, LoopConfig};
+use firmware_sim::plants::{build, Domain, PlantConfig};
+
+const BLOB: &[u8] = include_bytes!("data/pendulum-bas.bas");
+
+fn benches(c: &mut Criterion) {
+    let mut g = c.benchmark_group("plant-step");
+    for domain in Domain::ALL {
+        let plant = build(domain, &PlantConfig::default()).unwrap();
+        let n = plant.state_dim();
+        let (lo, hi) = plant.action_range(0);
+        g.throughput(Throughput::Elements(1000));
+        g.bench_function(domain.to_string(), |b| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            b.iter(|| {
+                let mut s = [0.05f64, 0.0];
+                let mut next = [0f64; 2];
+                for k in 0..1000 {
+                    // A bounded input keeps every plant inside its domain.
+                    let a = [lo + (hi - lo) * ((k % 7) as f64 / 6.0)];
+                    let out = plant.step(&s[..n], &a, &mut rng, &mut next[..n]);
+                    s = if out.termination.is_terminal() { [0.05, 0.0] } else { next };
+                }
+                s
+            })
+        });
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("closed-loop");
+    g.sample_size(10);
+    let policy = Policy::new_checked(BLOB).unwrap();
+    let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
+    let steps = 3000;
+    g.throughput(Throughput::Elements(steps as u64));
+    g.bench_function("pendulum-bas-8-bit-decision-plus-step", |b| {
+        let mut ctl = Controller::new(policy.clone());
+        b.iter(|| {
+            let cfg = LoopConfig {
+                episodes: 1,
+                steps: Some(steps),
+                seed: 3,
+                ..LoopConfig::default()
+            };
+            let r = run(plant.as_ref(), &mut ctl, &cfg).unwrap();
+            assert!(r.episodes[0].success, "the committed policy balances");
+            r
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(closed_loop, benches);
+criterion_main!(closed_loop);
