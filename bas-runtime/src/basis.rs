@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::le::{F32s, U32s};
-use crate::math::MathKernel;
+use crate::math::{exp_exact, exp_fast, MathKernel};
 use crate::seq::Bounded;
 use crate::Error;
 
@@ -192,96 +192,11 @@ impl<'a> Rbf<'a> {
     /// (which come first) reused across the centres that share them. The radial
     /// function is `exp(r / -(2 sigma^2))`, which is `exp(-r / (2 sigma^2))` bit for bit
     /// (IEEE-754 division is sign-symmetric).
-    ///
-    /// When all levels fit in [`SQ_CAP`] (and `z` holds every input), the squared
-    /// differences `(z_i - level)^2` are first tabulated once per call, so a centre
-    /// costs a table load and an addition; otherwise they are computed as needed.
     #[inline]
     fn for_each_feature(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
         if self.constant {
             f(1.0);
         }
-        if self.levels.len() <= SQ_CAP && z.len() >= self.counts().len() {
-            self.tabulated(z, kernel, f);
-        } else {
-            self.direct(z, kernel, f);
-        }
-    }
-
-    /// [`for_each_feature`](Self::for_each_feature)'s centres from a table of squared
-    /// differences.
-    #[inline]
-    fn tabulated(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
-        let counts = self.counts();
-        let Some((&last_count, outer)) = counts.split_last() else {
-            return;
-        };
-        let n_outer = outer.len();
-        let mut sq = [0f32; SQ_CAP];
-        let mut start = [0usize; MAX_INPUTS];
-        {
-            let mut levels = self.levels.iter();
-            let mut k = 0usize;
-            for ((&x, &c), s) in z.iter().zip(counts).zip(start.iter_mut()) {
-                *s = k;
-                for _ in 0..c {
-                    let d = x - levels.next().unwrap_or(0.0);
-                    if let Some(t) = sq.get_mut(k) {
-                        *t = d * d;
-                    }
-                    k += 1;
-                }
-            }
-        }
-        let last_start = start.get(n_outer).copied().unwrap_or(0);
-        let last = sq
-            .get(last_start..last_start + last_count as usize)
-            .unwrap_or(&[]);
-        let neg_two_s2 = -(2.0 * self.sigma * self.sigma);
-        let mut idx = [0u8; MAX_INPUTS];
-        let mut partial = [0f32; MAX_INPUTS + 1];
-        let mut from = 0usize;
-        loop {
-            for i in from..n_outer {
-                let p = partial.get(i).copied().unwrap_or(0.0);
-                let at = start.get(i).copied().unwrap_or(0) + idx.get(i).copied().unwrap_or(0) as usize;
-                let t = sq.get(at).copied().unwrap_or(0.0);
-                if let Some(slot) = partial.get_mut(i + 1) {
-                    *slot = p + t;
-                }
-            }
-            let base = partial.get(n_outer).copied().unwrap_or(0.0);
-            for &t in last {
-                let r2 = base + t;
-                let r = match self.kernel {
-                    RbfKernel::Distance => kernel.sqrt(r2),
-                    RbfKernel::Gaussian => r2,
-                };
-                f(kernel.exp(r / neg_two_s2));
-            }
-            let mut i = n_outer;
-            loop {
-                if i == 0 {
-                    return;
-                }
-                i -= 1;
-                let (Some(d), Some(&c)) = (idx.get_mut(i), counts.get(i)) else {
-                    return;
-                };
-                *d += 1;
-                if *d < c {
-                    break;
-                }
-                *d = 0;
-            }
-            from = i;
-        }
-    }
-
-    /// [`for_each_feature`](Self::for_each_feature)'s centres, computing each squared
-    /// difference when its digit moves.
-    #[inline(never)]
-    fn direct(&self, z: &[f32], kernel: MathKernel, mut f: impl FnMut(f32)) {
         let counts = self.counts();
         let Some((&last_count, outer)) = counts.split_last() else {
             return;
@@ -352,6 +267,135 @@ impl<'a> Rbf<'a> {
             }
             from = i;
         }
+    }
+}
+
+/// Most rows (combinations of the levels of all inputs but the last) that a per-decision
+/// [`RbfRows`] cache holds.
+pub(crate) const ROW_CAP: usize = 32;
+
+/// The leading inputs' share of every centre's squared distance, computed once per
+/// decision.
+///
+/// During one decision with one action variable only the last basis input (the action)
+/// changes from query to query; the state inputs come first. A centre's squared distance
+/// is summed in input order, `r2 = ((0 + d0^2) + d1^2) + ... + d_last^2`, so the sum over
+/// the leading inputs is the same for every query, and `r2 = rows[row] + d_last^2` has the
+/// bits of the full sum. [`Rbf::values_rows`] then costs, per centre, one squared
+/// difference, the radial function and the weights.
+#[derive(Clone, Debug)]
+pub(crate) struct RbfRows {
+    bases: [f32; ROW_CAP],
+    rows: usize,
+}
+
+impl Rbf<'_> {
+    /// The cache for leading inputs `lead` (all inputs but the last), if the grid has at
+    /// most [`ROW_CAP`] rows.
+    pub(crate) fn rows(&self, lead: &[f32]) -> Option<RbfRows> {
+        let (_, outer) = self.counts().split_last()?;
+        let lead = lead.get(..outer.len())?;
+        let rows = outer
+            .iter()
+            .try_fold(1usize, |p, &c| p.checked_mul(c as usize))?;
+        if rows > ROW_CAP {
+            return None;
+        }
+        let mut bases = [0f32; ROW_CAP];
+        let mut idx = [0u8; MAX_INPUTS];
+        for b in bases.iter_mut().take(rows) {
+            let mut r2 = 0.0f32;
+            let mut s = 0usize;
+            for ((&x, &c), &i) in lead.iter().zip(outer).zip(&idx) {
+                let d = x - self.levels.get(s + i as usize);
+                r2 += d * d;
+                s += c as usize;
+            }
+            *b = r2;
+            for (i, &c) in idx.iter_mut().zip(outer).rev() {
+                *i += 1;
+                if *i < c {
+                    break;
+                }
+                *i = 0;
+            }
+        }
+        Some(RbfRows { bases, rows })
+    }
+
+    /// The values of one or two blocks (`out.len()`) at last input `x`, the leading
+    /// inputs' share taken from `rows`: the same bits as [`Basis::values`]. Returns
+    /// `false`, doing nothing, for more than two blocks.
+    #[inline(never)]
+    pub(crate) fn values_rows(
+        &self,
+        rows: &RbfRows,
+        x: f32,
+        kernel: MathKernel,
+        weights: &[u8],
+        out: &mut [f32],
+    ) -> bool {
+        match kernel {
+            MathKernel::Exact => self.values_rows_with(rows, x, weights, out, exp_exact),
+            MathKernel::Fast => self.values_rows_with(rows, x, weights, out, exp_fast),
+        }
+    }
+
+    #[inline(always)]
+    fn values_rows_with(
+        &self,
+        rows: &RbfRows,
+        x: f32,
+        weights: &[u8],
+        out: &mut [f32],
+        exp: impl Fn(f32) -> f32,
+    ) -> bool {
+        let features = self.centres() + usize::from(self.constant);
+        let (w0, w1) = weights.split_at(features.saturating_mul(4).min(weights.len()));
+        let two = match out.len() {
+            1 => false,
+            2 => true,
+            _ => return false,
+        };
+        let mut w0 = w0.chunks_exact(4);
+        let mut w1 = w1.chunks_exact(4);
+        let (mut acc0, mut acc1) = (0.0f32, 0.0f32);
+        // LinearValues's arithmetic: each block's sum from 0.0, in feature order.
+        let mut add = |phi: f32| {
+            if let Some(&[a, b, c, d]) = w0.next() {
+                acc0 += f32::from_le_bytes([a, b, c, d]) * phi;
+            }
+            if two {
+                if let Some(&[a, b, c, d]) = w1.next() {
+                    acc1 += f32::from_le_bytes([a, b, c, d]) * phi;
+                }
+            }
+        };
+        if self.constant {
+            add(1.0);
+        }
+        let counts = self.counts();
+        let last_count = counts.last().copied().unwrap_or(0) as usize;
+        let last = self
+            .levels
+            .sub(self.levels.len().saturating_sub(last_count), last_count);
+        let neg_two_s2 = -(2.0 * self.sigma * self.sigma);
+        let distance = self.kernel == RbfKernel::Distance;
+        for &base in rows.bases.get(..rows.rows).unwrap_or(&[]) {
+            for level in last.iter() {
+                let d = x - level;
+                let r2 = base + d * d;
+                let r = if distance { crate::math::sqrt(r2) } else { r2 };
+                add(exp(r / neg_two_s2));
+            }
+        }
+        if let Some(o) = out.first_mut() {
+            *o = acc0;
+        }
+        if let Some(o) = out.get_mut(1) {
+            *o = acc1;
+        }
+        true
     }
 }
 
@@ -654,11 +698,8 @@ impl Basis<'_> {
     }
 }
 
-/// Most levels (over all inputs) of an RBF grid whose squared differences are tabulated.
-pub(crate) const SQ_CAP: usize = 32;
-
 /// Features buffered before their weights are applied, per block.
-const CHUNK: usize = 32;
+const CHUNK: usize = 16;
 
 /// [`LinearValues`]'s arithmetic, restructured for speed: features are buffered
 /// [`CHUNK`] at a time and each block then runs over its contiguous slice of weights
@@ -856,10 +897,16 @@ mod test {
         // More levels than SQ_CAP: the direct path.
         if let BasisSpec::Rbf { levels, .. } = &mut grid.basis {
             *levels = (0..3)
-                .map(|i| (0..12).map(|l| (l as f32 - 5.5) * (0.2 + 0.05 * i as f32)).collect())
+                .map(|i| {
+                    (0..12)
+                        .map(|l| (l as f32 - 5.5) * (0.2 + 0.05 * i as f32))
+                        .collect()
+                })
                 .collect();
         }
-        grid.weights = (0..2 * 1729).map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.07).collect();
+        grid.weights = (0..2 * 1729)
+            .map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.07)
+            .collect();
         v.push(grid);
         v
     }
@@ -901,6 +948,7 @@ mod test {
 
     #[test]
     fn values_equal_linear_values() {
+        let mut cached_checked = 0;
         for spec in specs() {
             let blob = spec.to_blob().unwrap();
             let p = Policy::new_checked(&blob).unwrap();
@@ -919,7 +967,17 @@ mod test {
                 }
                 let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&fast), bits(&slow), "{z:?}");
+                // The per-decision cache, where it applies, gives the same bits too.
+                if let (Some(rows), Basis::Rbf(r)) = (p.rbf_rows(&z), p.basis()) {
+                    let mut cached = std::vec![0f32; p.blocks()];
+                    let x = z[p.inputs() - 1];
+                    let w = p.weights();
+                    assert!(r.values_rows(&rows, x, p.kernel(), w.as_bytes(), &mut cached));
+                    assert_eq!(bits(&cached), bits(&slow), "{z:?}");
+                    cached_checked += 1;
+                }
             }
         }
+        assert!(cached_checked > 100);
     }
 }

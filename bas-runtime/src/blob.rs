@@ -278,6 +278,46 @@ impl<'a> Policy<'a> {
         }
     }
 
+    /// The per-decision cache of an RBF policy whose basis inputs, all but the last,
+    /// are the state (the state-only features of a discrete policy, or a search over
+    /// one action variable), with at most two blocks; `None` otherwise. `z` holds the
+    /// normalised state first.
+    pub(crate) fn rbf_rows(&self, z: &[f32]) -> Option<crate::basis::RbfRows> {
+        match &self.body.basis {
+            Basis::Rbf(r) if self.blocks <= 2 && self.inputs <= self.state_dim() + 1 => {
+                r.rows(z.get(..self.inputs - 1)?)
+            }
+            _ => None,
+        }
+    }
+
+    /// [`greedy`](Self::greedy) with the per-decision cache of [`rbf_rows`](Self::rbf_rows)
+    /// when there is one: the same result, bit for bit.
+    #[inline]
+    pub(crate) fn greedy_rows(
+        &self,
+        rows: Option<&crate::basis::RbfRows>,
+        z: &[f32],
+        allowed: impl Fn(usize) -> bool,
+    ) -> (usize, f32) {
+        if let (Some(rows), Basis::Rbf(r)) = (rows, &self.body.basis) {
+            let mut values = [0f32; 2];
+            let n = self.blocks.min(2);
+            let values = values.get_mut(..n).unwrap_or(&mut []);
+            let x = z.get(self.inputs.wrapping_sub(1)).copied().unwrap_or(0.0);
+            if r.values_rows(
+                rows,
+                x,
+                self.body.kernel,
+                self.body.weights.as_bytes(),
+                values,
+            ) {
+                return crate::basis::argmax(values, allowed);
+            }
+        }
+        self.greedy(z, allowed)
+    }
+
     #[inline]
     fn greedy_in(
         &self,

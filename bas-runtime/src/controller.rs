@@ -315,6 +315,7 @@ impl<'a> Controller<'a> {
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
         let mut truncated = false;
+        let rows = p.rbf_rows(z);
         while !search.done() {
             if !clock.query(counter) {
                 truncated = true;
@@ -322,7 +323,7 @@ impl<'a> Controller<'a> {
             }
             search.values(&mut a);
             p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
-            let (choice, _) = p.greedy(z, |c| search.allowed(c));
+            let (choice, _) = p.greedy_rows(rows.as_ref(), z, |c| search.allowed(c));
             search.apply(choice);
             queries += 1;
             clock.done(counter);
@@ -378,6 +379,7 @@ impl<'a> Controller<'a> {
         let mut best: Option<([f32; MAX_ACTIONS], f32)> = None;
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
+        let rows = p.rbf_rows(z);
         for idx in 0..total {
             if !clock.query(counter) {
                 break;
@@ -389,7 +391,7 @@ impl<'a> Controller<'a> {
                 *v = s.value_of(k, pd - 1);
             }
             p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
-            let (_, v) = p.greedy(z, |_| true);
+            let (_, v) = p.greedy_rows(rows.as_ref(), z, |_| true);
             if best.is_none_or(|(_, b)| v > b) {
                 best = Some((a, v));
             }

@@ -39,7 +39,9 @@ fn benches(c: &mut Criterion) {
         let set = cfg.action_set(plant.as_ref()).unwrap();
         b.iter(|| samples::collect(plant.as_ref(), 1000, &set, 1))
     });
-    g.bench_function("expand", |b| b.iter(|| expand::expand(&s, p.actions(), 0.95)));
+    g.bench_function("expand", |b| {
+        b.iter(|| expand::expand(&s, p.actions(), 0.95))
+    });
     g.bench_function("features", |b| b.iter(|| dataset::bas(&binary, &t)));
     g.bench_function("lspi-one-iteration", |b| {
         let one = lspi::LspiConfig {
@@ -81,9 +83,10 @@ fn benches(c: &mut Criterion) {
     g.sample_size(10);
     for episodes in [250usize, 500, 1000, 2000] {
         let (cfg, s, _) = setup(episodes);
-        g.bench_function(format!("episodes-{episodes}-transitions-{}", s.rows.len()), |b| {
-            b.iter(|| bas_trainer::train(&s, &cfg, &quiet).unwrap())
-        });
+        g.bench_function(
+            format!("episodes-{episodes}-transitions-{}", s.rows.len()),
+            |b| b.iter(|| bas_trainer::train(&s, &cfg, &quiet).unwrap()),
+        );
     }
     g.finish();
 }

@@ -24,6 +24,8 @@ use rayon::prelude::*;
 
 /// Marker in [`Node::feature`] for a leaf.
 pub const LEAF: u16 = u16::MAX;
+/// Deepest tree built, in nodes: the runtime's limit, so every forest exports.
+pub const MAX_DEPTH: usize = bas_runtime::basis::MAX_TREE_DEPTH;
 
 /// Largest supported number of input features (`LEAF` is reserved).
 pub const MAX_FEATURES: usize = u16::MAX as usize - 1;
@@ -396,6 +398,8 @@ struct Task {
     end: usize,
     parent: u32,
     buf: u8,
+    /// Depth in nodes (the root is 1).
+    depth: usize,
 }
 
 const NO_PARENT: u32 = u32::MAX;
@@ -447,6 +451,7 @@ fn build_tree<const D: usize>(
         end: n,
         parent: NO_PARENT,
         buf: 0,
+        depth: 1,
     });
 
     while let Some(Task {
@@ -454,6 +459,7 @@ fn build_tree<const D: usize>(
         end,
         parent,
         buf,
+        depth,
     }) = ws.stack.pop()
     {
         let me = nodes.len() as u32;
@@ -469,6 +475,9 @@ fn build_tree<const D: usize>(
         };
         let decision = if len == 1 {
             Decision::Leaf(src.y[start])
+        } else if depth >= MAX_DEPTH {
+            // The runtime bounds every walk (and its validation memory) by this depth.
+            Decision::Leaf(src.y[start..end].iter().sum::<f64>() / len as f64)
         } else if D > 0 && len <= SMALL {
             split_small::<D>(data, src, &mut ws.feats, start, end, rng)
         } else {
@@ -501,12 +510,14 @@ fn build_tree<const D: usize>(
             end,
             parent: me,
             buf: 1 - buf,
+            depth: depth + 1,
         });
         ws.stack.push(Task {
             start,
             end: mid,
             parent: NO_PARENT,
             buf: 1 - buf,
+            depth: depth + 1,
         });
     }
     nodes
@@ -1216,5 +1227,36 @@ mod test {
             }
             check_partition_reproduced(&forest, &x, d, &y);
         }
+    }
+
+    #[test]
+    fn depth_is_capped_at_the_runtimes_limit() {
+        // Geometric inputs make uniform cut-points peel off one row at a time, a chain
+        // far deeper than the runtime accepts unless the fitter stops at MAX_DEPTH.
+        let x: Vec<f32> = (0..127)
+            .flat_map(|k| [2f32.powi(k), -(2f32.powi(k))])
+            .collect();
+        let y: Vec<f64> = (0..x.len()).map(|i| i as f64).collect();
+        let forest = fit(&x, 1, &y, &params(3, 2), 7).unwrap();
+        let mut deepest = 0;
+        for t in 0..forest.n_trees() {
+            // Depth of every node by a walk of the pre-order layout.
+            let r = forest.tree_range(t);
+            let mut depth = vec![0usize; forest.nodes.len()];
+            depth[r.start] = 1;
+            for i in r.clone() {
+                let node = forest.nodes[i];
+                if node.feature != LEAF {
+                    depth[i + 1] = depth[i] + 1;
+                    depth[node.right as usize] = depth[i] + 1;
+                }
+                deepest = deepest.max(depth[i]);
+            }
+        }
+        assert!(deepest <= MAX_DEPTH, "{deepest}");
+        assert!(
+            deepest == MAX_DEPTH,
+            "the data should want a deeper tree: {deepest}"
+        );
     }
 }

@@ -73,7 +73,12 @@ fn double_integrator_quick_shows_the_papers_effects() {
     );
     assert!(cost("exhaustive:256", "cycles") > 10.0 * cost("bas", "cycles"));
 
-    // Two shards, merged, write the same bytes as the single run.
+    // Two shards, merged, write the same bytes as a single run (of fewer repetitions,
+    // to keep the test short).
+    let p = Protocol::of("double-integrator", true, Some(4), None, 0).unwrap();
+    let single = tempfile::tempdir().unwrap();
+    run_one(&p, single.path(), None).unwrap();
+    let dir = single.path().join("double-integrator");
     let shards = tempfile::tempdir().unwrap();
     for k in 1..=2 {
         let rows = run_one(&p, shards.path(), Some(Shard { k, n: 2 })).unwrap();

@@ -29,7 +29,11 @@ fn benches(c: &mut Criterion) {
                     // A bounded input keeps every plant inside its domain.
                     let a = [lo + (hi - lo) * ((k % 7) as f64 / 6.0)];
                     let out = plant.step(&s[..n], &a, &mut rng, &mut next[..n]);
-                    s = if out.termination.is_terminal() { [0.05, 0.0] } else { next };
+                    s = if out.termination.is_terminal() {
+                        [0.05, 0.0]
+                    } else {
+                        next
+                    };
                 }
                 s
             })
