@@ -67,8 +67,13 @@ impl<'a> ActionSpace<'a> {
         }
         match self.skew {
             Skew::Linear => Ok(()),
-            Skew::Power(p) if p.is_finite() && p > 0.0 && p <= 16.0 => Ok(()),
+            Skew::Power(p)
+                if cfg!(feature = "power-skew") && p.is_finite() && p > 0.0 && p <= 16.0 =>
+            {
+                Ok(())
+            }
             Skew::Power(_) => Err(Error::Skew),
+            Skew::Table(_) if !cfg!(feature = "table-skew") => Err(Error::Skew),
             Skew::Table(t) => {
                 if t.len() < 2 || t.len() > MAX_SKEW_KNOTS {
                     return Err(Error::Skew);
@@ -143,7 +148,10 @@ impl<'a> ActionSpace<'a> {
     }
 
     /// The action at a search point (in half grid steps from `lo`), always in `[lo, hi]`.
-    #[inline]
+    // Not inlined: it runs once per query and variable, and inlining it (with the skews)
+    // into every controller, unrolled over MAX_ACTIONS, cost kilobytes of flash and
+    // hundreds of bytes of stack.
+    #[inline(never)]
     pub fn value_at(&self, point: u32) -> f32 {
         self.value_of(point, self.span())
     }
@@ -186,6 +194,11 @@ impl<'a> ActionSpace<'a> {
         }
         let v = match self.skew {
             Skew::Linear => self.lo + (self.hi - self.lo) * u,
+            // Without the feature, loading rejects the skew, so this arm never runs; it
+            // falls back to linear so that `powf` (1.5 KB) is not linked.
+            #[cfg(not(feature = "power-skew"))]
+            Skew::Power(_) => self.lo + (self.hi - self.lo) * u,
+            #[cfg(feature = "power-skew")]
             Skew::Power(p) => {
                 let t = 2.0 * u - 1.0;
                 let m = libm::powf(libm::fabsf(t), p);

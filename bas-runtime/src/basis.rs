@@ -289,21 +289,35 @@ pub(crate) struct RbfRows {
     rows: usize,
 }
 
+impl RbfRows {
+    /// An empty cache, to be filled by [`Rbf::rows`].
+    pub(crate) const fn new() -> Self {
+        RbfRows {
+            bases: [0.0; ROW_CAP],
+            rows: 0,
+        }
+    }
+}
+
 impl Rbf<'_> {
-    /// The cache for leading inputs `lead` (all inputs but the last), if the grid has at
-    /// most [`ROW_CAP`] rows.
-    pub(crate) fn rows(&self, lead: &[f32]) -> Option<RbfRows> {
-        let (_, outer) = self.counts().split_last()?;
-        let lead = lead.get(..outer.len())?;
+    /// Fills `cache` for leading inputs `lead` (all inputs but the last); `false` (and
+    /// `cache` unusable) if the grid has more than [`ROW_CAP`] rows.
+    pub(crate) fn rows(&self, lead: &[f32], cache: &mut RbfRows) -> bool {
+        cache.rows = 0;
+        let Some((_, outer)) = self.counts().split_last() else {
+            return false;
+        };
+        let Some(lead) = lead.get(..outer.len()) else {
+            return false;
+        };
         let rows = outer
             .iter()
-            .try_fold(1usize, |p, &c| p.checked_mul(c as usize))?;
-        if rows > ROW_CAP {
-            return None;
-        }
-        let mut bases = [0f32; ROW_CAP];
+            .try_fold(1usize, |p, &c| p.checked_mul(c as usize));
+        let Some(rows) = rows.filter(|&r| r <= ROW_CAP) else {
+            return false;
+        };
         let mut idx = [0u8; MAX_INPUTS];
-        for b in bases.iter_mut().take(rows) {
+        for b in cache.bases.iter_mut().take(rows) {
             let mut r2 = 0.0f32;
             let mut s = 0usize;
             for ((&x, &c), &i) in lead.iter().zip(outer).zip(&idx) {
@@ -320,7 +334,8 @@ impl Rbf<'_> {
                 *i = 0;
             }
         }
-        Some(RbfRows { bases, rows })
+        cache.rows = rows;
+        true
     }
 
     /// The values of one or two blocks (`out.len()`) at last input `x`, the leading
@@ -444,6 +459,7 @@ impl<'a> Poly<'a> {
     }
 }
 
+#[cfg_attr(not(feature = "trees"), allow(dead_code))]
 impl<'a> Trees<'a> {
     /// Builds a tree ensemble from its raw arrays (checked when the policy loads).
     pub fn new(inputs: u8, trees_per_block: u16, roots: U32s<'a>, nodes: &'a [u8]) -> Self {
@@ -663,8 +679,17 @@ impl Basis<'_> {
     pub(crate) fn check(&self, blocks: usize) -> Result<u32, Error> {
         match self {
             Basis::Rbf(r) => r.check().map(|_| 0),
+            // Kinds compiled out by their Cargo feature do not load.
+            Basis::Poly(_) if !cfg!(feature = "poly") => Err(Error::BasisShape),
+            Basis::Trees(_) if !cfg!(feature = "trees") => Err(Error::BasisShape),
             Basis::Poly(p) => p.check().map(|_| 0),
+            #[cfg(feature = "trees")]
             Basis::Trees(t) => t.check(blocks),
+            #[cfg(not(feature = "trees"))]
+            Basis::Trees(_) => {
+                let _ = blocks;
+                Err(Error::BasisShape)
+            }
         }
     }
 
@@ -674,8 +699,8 @@ impl Basis<'_> {
     pub fn for_each_feature(&self, z: &[f32], kernel: MathKernel, f: impl FnMut(f32)) {
         match self {
             Basis::Rbf(r) => r.for_each_feature(z, kernel, f),
-            Basis::Poly(p) => p.for_each_feature(z, f),
-            Basis::Trees(_) => {}
+            Basis::Poly(p) if cfg!(feature = "poly") => p.for_each_feature(z, f),
+            Basis::Poly(_) | Basis::Trees(_) => {}
         }
     }
 
@@ -684,18 +709,36 @@ impl Basis<'_> {
     #[inline]
     pub fn values(&self, z: &[f32], kernel: MathKernel, weights: F32s<'_>, out: &mut [f32]) {
         match self {
+            #[cfg(feature = "trees")]
             Basis::Trees(t) => {
                 for (b, o) in out.iter_mut().enumerate() {
                     *o = t.value(z, b);
                 }
             }
-            _ => {
-                let mut acc = Chunked::new(out, weights.as_bytes(), self.features());
-                self.for_each_feature(z, kernel, |phi| acc.push(phi));
-                acc.finish();
-            }
+            #[cfg(not(feature = "trees"))]
+            Basis::Trees(_) => out.iter_mut().for_each(|o| *o = 0.0),
+            Basis::Rbf(r) => rbf_values(r, z, kernel, weights.as_bytes(), out),
+            Basis::Poly(p) if cfg!(feature = "poly") => poly_values(p, z, weights.as_bytes(), out),
+            Basis::Poly(_) => out.iter_mut().for_each(|o| *o = 0.0),
         }
     }
+}
+
+// One function per basis kind, not inlined, so that each one's locals take stack only
+// while it runs.
+#[inline(never)]
+fn rbf_values(r: &Rbf<'_>, z: &[f32], kernel: MathKernel, weights: &[u8], out: &mut [f32]) {
+    let features = r.centres() + usize::from(r.constant);
+    let mut acc = Chunked::new(out, weights, features);
+    r.for_each_feature(z, kernel, |phi| acc.push(phi));
+    acc.finish();
+}
+
+#[inline(never)]
+fn poly_values(p: &Poly<'_>, z: &[f32], weights: &[u8], out: &mut [f32]) {
+    let mut acc = Chunked::new(out, weights, p.terms());
+    p.for_each_feature(z, |phi| acc.push(phi));
+    acc.finish();
 }
 
 /// Features buffered before their weights are applied, per block.
@@ -968,7 +1011,8 @@ mod test {
                 let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&fast), bits(&slow), "{z:?}");
                 // The per-decision cache, where it applies, gives the same bits too.
-                if let (Some(rows), Basis::Rbf(r)) = (p.rbf_rows(&z), p.basis()) {
+                let mut rows = RbfRows::new();
+                if let (true, Basis::Rbf(r)) = (p.rbf_rows(&z, &mut rows), p.basis()) {
                     let mut cached = std::vec![0f32; p.blocks()];
                     let x = z[p.inputs() - 1];
                     let w = p.weights();

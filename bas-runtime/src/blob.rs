@@ -26,6 +26,12 @@ pub const FORMAT_VERSION: u16 = 1;
 /// Block counts up to this use a small values array in [`Policy::greedy`].
 const SMALL_BLOCKS: usize = 16;
 
+/// On bare-metal targets the CRC is computed bit by bit (`crc::NoTable`): no 1 KiB table
+/// in flash, about 8x slower, which only matters once, at load (a 300-byte pendulum blob
+/// in about 20,000 instructions). Hosted targets keep the byte-wise table.
+#[cfg(target_os = "none")]
+const CRC: crc::Crc<u32, crc::NoTable> = crc::Crc::<u32, crc::NoTable>::new(&crc::CRC_32_ISO_HDLC);
+#[cfg(not(target_os = "none"))]
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// The CRC-32 used by the blob trailer.
@@ -269,25 +275,26 @@ impl<'a> Policy<'a> {
     pub fn greedy(&self, z: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
         // Most policies have few blocks (BAS with one action variable: 2); a small array
         // spares zeroing all MAX_BLOCKS entries on every query.
+        // Each array lives in its own (not inlined) frame, so that the large one costs
+        // stack only while it is used.
         if self.blocks <= SMALL_BLOCKS {
-            let mut values = [0f32; SMALL_BLOCKS];
-            self.greedy_in(&mut values, z, allowed)
+            self.greedy_in::<SMALL_BLOCKS>(z, allowed)
         } else {
-            let mut values = [0f32; MAX_BLOCKS];
-            self.greedy_in(&mut values, z, allowed)
+            self.greedy_in::<MAX_BLOCKS>(z, allowed)
         }
     }
 
     /// The per-decision cache of an RBF policy whose basis inputs, all but the last,
     /// are the state (the state-only features of a discrete policy, or a search over
-    /// one action variable), with at most two blocks; `None` otherwise. `z` holds the
-    /// normalised state first.
-    pub(crate) fn rbf_rows(&self, z: &[f32]) -> Option<crate::basis::RbfRows> {
+    /// one action variable), with at most two blocks, into `cache`; `false` otherwise. `z`
+    /// holds the normalised state first.
+    #[inline(never)]
+    pub(crate) fn rbf_rows(&self, z: &[f32], cache: &mut crate::basis::RbfRows) -> bool {
         match &self.body.basis {
-            Basis::Rbf(r) if self.blocks <= 2 && self.inputs <= self.state_dim() + 1 => {
-                r.rows(z.get(..self.inputs - 1)?)
-            }
-            _ => None,
+            Basis::Rbf(r) if self.blocks <= 2 && self.inputs <= self.state_dim() + 1 => z
+                .get(..self.inputs.wrapping_sub(1))
+                .is_some_and(|lead| r.rows(lead, cache)),
+            _ => false,
         }
     }
 
@@ -318,14 +325,14 @@ impl<'a> Policy<'a> {
         self.greedy(z, allowed)
     }
 
-    #[inline]
-    fn greedy_in(
+    #[inline(never)]
+    fn greedy_in<const N: usize>(
         &self,
-        values: &mut [f32],
         z: &[f32],
         allowed: impl Fn(usize) -> bool,
     ) -> (usize, f32) {
-        let n = self.blocks.min(values.len());
+        let mut values = [0f32; N];
+        let n = self.blocks.min(N);
         let values = values.get_mut(..n).unwrap_or(&mut []);
         self.block_values(z, values);
         crate::basis::argmax(values, allowed)

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::action::ActionSpace;
-use crate::basis::{Basis, MAX_INPUTS};
+use crate::basis::{Basis, RbfRows, MAX_INPUTS};
 use crate::budget::{CostModel, CycleCounter};
 use crate::le::F32s;
 use crate::math::MathKernel;
@@ -87,6 +87,14 @@ impl ControllerKind<'_> {
         let n = spaces.len();
         match *self {
             ControllerKind::Bas => Ok(()),
+            // Kinds compiled out by their Cargo feature do not load.
+            ControllerKind::Discrete { .. } if !cfg!(feature = "discrete") => {
+                Err(Error::Controller)
+            }
+            ControllerKind::Exhaustive { .. } if !cfg!(feature = "exhaustive") => {
+                Err(Error::Controller)
+            }
+            ControllerKind::Aam { .. } if !cfg!(feature = "aam") => Err(Error::Controller),
             ControllerKind::Discrete { actions } => {
                 let actions = F32s::new_checked(actions.as_bytes())?;
                 if actions.is_empty() || actions.len() % n != 0 {
@@ -289,20 +297,28 @@ impl<'a> Controller<'a> {
         }
         let d = match *self.policy.controller() {
             ControllerKind::Bas => self.bas(&mut z, &mut clock, counter),
+            #[cfg(feature = "discrete")]
             ControllerKind::Discrete { actions } => self.discrete(actions, &z, &mut clock, counter),
+            #[cfg(feature = "exhaustive")]
             ControllerKind::Exhaustive { per_dim } => {
                 self.exhaustive(per_dim, &mut z, &mut clock, counter)
             }
+            #[cfg(feature = "aam")]
             ControllerKind::Aam {
                 factor,
                 min_step,
                 max_step,
                 ..
             } => self.aam(factor, min_step, max_step, &mut z, &mut clock, counter),
+            // A kind whose feature is off does not load; this arm is never reached.
+            #[allow(unreachable_patterns)]
+            _ => self.nothing(),
         };
         Ok(d)
     }
 
+    // Not inlined: each controller's locals take stack only while it runs.
+    #[inline(never)]
     fn bas<C: CycleCounter + ?Sized>(
         &self,
         z: &mut [f32; MAX_INPUTS],
@@ -315,7 +331,8 @@ impl<'a> Controller<'a> {
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
         let mut truncated = false;
-        let rows = p.rbf_rows(z);
+        let mut cache = RbfRows::new();
+        let rows = p.rbf_rows(z, &mut cache).then_some(&cache);
         while !search.done() {
             if !clock.query(counter) {
                 truncated = true;
@@ -323,7 +340,7 @@ impl<'a> Controller<'a> {
             }
             search.values(&mut a);
             p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
-            let (choice, _) = p.greedy_rows(rows.as_ref(), z, |c| search.allowed(c));
+            let (choice, _) = p.greedy_rows(rows, z, |c| search.allowed(c));
             search.apply(choice);
             queries += 1;
             clock.done(counter);
@@ -337,6 +354,9 @@ impl<'a> Controller<'a> {
         }
     }
 
+    // Not inlined: each controller's locals take stack only while it runs.
+    #[inline(never)]
+    #[cfg(feature = "discrete")]
     fn discrete<C: CycleCounter + ?Sized>(
         &self,
         actions: F32s<'_>,
@@ -363,6 +383,9 @@ impl<'a> Controller<'a> {
         }
     }
 
+    // Not inlined: each controller's locals take stack only while it runs.
+    #[inline(never)]
+    #[cfg(feature = "exhaustive")]
     fn exhaustive<C: CycleCounter + ?Sized>(
         &self,
         per_dim: u16,
@@ -379,7 +402,8 @@ impl<'a> Controller<'a> {
         let mut best: Option<([f32; MAX_ACTIONS], f32)> = None;
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
-        let rows = p.rbf_rows(z);
+        let mut cache = RbfRows::new();
+        let rows = p.rbf_rows(z, &mut cache).then_some(&cache);
         for idx in 0..total {
             if !clock.query(counter) {
                 break;
@@ -391,7 +415,7 @@ impl<'a> Controller<'a> {
                 *v = s.value_of(k, pd - 1);
             }
             p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
-            let (_, v) = p.greedy_rows(rows.as_ref(), z, |_| true);
+            let (_, v) = p.greedy_rows(rows, z, |_| true);
             if best.is_none_or(|(_, b)| v > b) {
                 best = Some((a, v));
             }
@@ -413,6 +437,9 @@ impl<'a> Controller<'a> {
         }
     }
 
+    // Not inlined: each controller's locals take stack only while it runs.
+    #[inline(never)]
+    #[cfg(feature = "aam")]
     fn aam<C: CycleCounter + ?Sized>(
         &mut self,
         factor: f32,
@@ -517,6 +544,10 @@ fn action_of(a: &[f32; MAX_ACTIONS], n: usize) -> Action {
     out
 }
 
+#[cfg_attr(
+    not(any(feature = "discrete", feature = "exhaustive")),
+    allow(dead_code)
+)]
 fn ceil_log2(n: u32) -> u8 {
     (32 - n.saturating_sub(1).leading_zeros()) as u8
 }

@@ -188,25 +188,11 @@ struct DemoArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    let cli: Cli = match firmware_sim::cli::parse(
+        "demo, collect, train, expand, inspect, experiment or merge",
+    ) {
         Ok(cli) => cli,
-        Err(e) => {
-            use clap::error::ErrorKind;
-            return match e.kind() {
-                ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
-                    let _ = e.print();
-                    ExitCode::SUCCESS
-                }
-                ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
-                    eprintln!("error: a command is required (see --help)");
-                    ExitCode::from(2)
-                }
-                _ => {
-                    eprintln!("error: {}", firmware_sim::cli::clap_error_line(&e));
-                    ExitCode::from(2)
-                }
-            };
-        }
+        Err(code) => return code,
     };
     let result = match cli.command {
         Command::Demo(a) => demo(a),

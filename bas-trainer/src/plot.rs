@@ -126,7 +126,7 @@ fn draw_lines<DB: DrawingBackend>(
             (a.min(x), b.max(x))
         });
     let (x0, x1) = if c.log_x {
-        (x0.floor().min(x0 - 0.05), x1.ceil().max(x1 + 0.05))
+        (x0 - 0.08, x1 + 0.08)
     } else {
         nice_range(x0, x1)
     };
@@ -165,11 +165,11 @@ fn draw_lines<DB: DrawingBackend>(
             s.trim_end_matches('0').trim_end_matches('.').to_string()
         }
     };
-    let fmt_y = |v: &f64| {
-        let a = v.abs();
-        if a >= 100.0 {
+    let span = y1 - y0;
+    let fmt_y = move |v: &f64| {
+        if span >= 50.0 {
             format!("{:.0}", v)
-        } else if a >= 10.0 {
+        } else if span >= 5.0 {
             format!("{:.1}", v)
         } else {
             format!("{:.2}", v)

@@ -19,3 +19,25 @@ pub fn clap_error_line(e: &clap::Error) -> String {
         format!("{msg} (see --help)")
     }
 }
+
+/// Parses the command line, or prints help or a one-line error and says how to exit:
+/// status 0 after `--help`/`--version`, 2 for bad usage. `commands` lists the
+/// subcommands for the message when none is given.
+pub fn parse<P: clap::Parser>(commands: &str) -> Result<P, std::process::ExitCode> {
+    use clap::error::ErrorKind;
+    use std::process::ExitCode;
+    P::try_parse().map_err(|e| match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            let _ = e.print();
+            ExitCode::SUCCESS
+        }
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            eprintln!("error: a command is required: {commands} (see --help)");
+            ExitCode::from(2)
+        }
+        _ => {
+            eprintln!("error: {}", clap_error_line(&e));
+            ExitCode::from(2)
+        }
+    })
+}

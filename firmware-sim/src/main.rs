@@ -107,25 +107,9 @@ struct InfoArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    let cli: Cli = match firmware_sim::cli::parse("run, decide or info") {
         Ok(cli) => cli,
-        Err(e) => {
-            use clap::error::ErrorKind;
-            return match e.kind() {
-                ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
-                    let _ = e.print();
-                    ExitCode::SUCCESS
-                }
-                ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
-                    eprintln!("error: a command is required: run, decide or info (see --help)");
-                    ExitCode::from(2)
-                }
-                _ => {
-                    eprintln!("error: {}", firmware_sim::cli::clap_error_line(&e));
-                    ExitCode::from(2)
-                }
-            };
-        }
+        Err(code) => return code,
     };
     let result = match cli.command {
         Command::Run(a) => cmd_run(a),

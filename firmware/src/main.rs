@@ -216,7 +216,18 @@ fn print_decision(bi: usize, si: usize, mode: &str, d: &Decision) {
 
 #[cfg(not(feature = "no-decide"))]
 fn run_entry(bi: usize, e: &Entry, clock: &mut Counter, mark: &mut u32) -> Result<u32, ()> {
-    let policy = Policy::new_checked(e.blob).map_err(|err| out!("E load {}: {err}", e.name))?;
+    let policy = match Policy::new_checked(e.blob) {
+        Ok(p) => p,
+        // A kind compiled out of the runtime (firmware built without `all-kinds`).
+        Err(Error::Controller | Error::BasisShape | Error::Skew) if !cfg!(feature = "all-kinds") => {
+            out!("N {bi} {} skipped: kind not built in", e.name);
+            return Ok(0);
+        }
+        Err(err) => {
+            out!("E load {}: {err}", e.name);
+            return Err(());
+        }
+    };
     if policy.state_dim() != e.dim {
         out!(
             "E {}: states have {} values, policy wants {}",

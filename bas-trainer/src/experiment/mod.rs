@@ -441,6 +441,8 @@ pub fn run_one(protocol: &Protocol, out: &Path, shard: Option<Shard>) -> Result<
             Ok(vec![])
         }
         None => {
+            // Kept as the one slice of one, so `merge` can redraw the outputs later.
+            shard::write_partial(&dir, protocol, Shard { k: 1, n: 1 }, &records)?;
             // The same JSON round trip a merge goes through, so both give the same bytes.
             let text = serde_json::to_string(&records)
                 .map_err(|e| TrainError::Config(format!("serialising records: {e}")))?;
