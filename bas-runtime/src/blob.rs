@@ -1,6 +1,6 @@
 //! The policy blob: a versioned, checksummed postcard encoding, read in place.
 //!
-//! Layout: the postcard encoding of [`Body`] (which starts with the 4-byte magic `BASP`
+//! Layout: the postcard encoding of the blob body (which starts with the 4-byte magic `BASP`
 //! and the format version), followed by the CRC-32 (ISO-HDLC, as zlib) of all preceding
 //! bytes, little-endian. Arrays of numbers are stored as raw little-endian bytes, so
 //! [`Policy::new_checked`] borrows them: weights stay in flash.

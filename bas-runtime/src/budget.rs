@@ -93,21 +93,40 @@ pub struct CostModel {
 }
 
 impl CostModel {
-    /// Coefficients for a Cortex-M4F running this crate built with `opt-level = 3`.
+    /// Coefficients for a Cortex-M4F running this crate built with `opt-level = 3`,
+    /// in **executed instructions** (not cycles: multiply by a board's measured cycles
+    /// per instruction, expected 1.3 to 2, before treating them as cycles).
+    ///
+    /// Origin: exact instruction counts of every decision of the 20 blobs of
+    /// `firmware/blobs` under QEMU 7.2 (`mps2-an386`, plugin `tools/qemu/insn_count.c`,
+    /// `tools/qemu/bench.sh`), after the optimisations of this version (per-decision RBF
+    /// cache, chunked dot product, `vsqrt.f32`, inlined `expf`, new `fast` kernel). Fitted
+    /// by `tools/qemu/costfit/costfit.py`: non-negative weighted least squares on each blob's
+    /// *slowest* decision (relative error, the `pendulum-bas*` blobs weighted 3x), with
+    /// the weight of any under-predicted blob raised until none is, then scaled so that
+    /// every `budget_for(full)` is at least the slowest decision measured. Result: the
+    /// pendulum BAS blobs are predicted 4% to 9% above their measured mean, every blob
+    /// at or above its maximum (up to 31% above for the 3-action discrete and the
+    /// polynomial policies, whose shapes the model's terms fit least). Only the
+    /// combinations the blobs vary are determined: the fixed per-decision part
+    /// (`decide`, `per_input`: the state checks, normalisation and the RBF row cache) and
+    /// the fixed per-query part (`query`, `per_action`, `per_block`; every BAS blob has one
+    /// action and two blocks) are each split arbitrarily among their terms. Refit after
+    /// any change to the decision path (BENCHMARKS.md, "Cost model").
     pub const CORTEX_M4F: CostModel = CostModel {
-        decide: 60,
-        per_input: 12,
-        query: 40,
-        per_centre_input: 6,
-        exp_exact: 60,
-        exp_fast: 22,
-        sqrt_exact: 56,
-        sqrt_fast: 12,
-        per_term_factor: 5,
-        per_weight: 7,
-        per_tree_node: 12,
-        per_block: 6,
-        per_action: 20,
+        decide: 1448,
+        per_input: 202,
+        query: 1,
+        per_centre_input: 5,
+        exp_exact: 53,
+        exp_fast: 27,
+        sqrt_exact: 4,
+        sqrt_fast: 4,
+        per_term_factor: 31,
+        per_weight: 3,
+        per_tree_node: 20,
+        per_block: 0,
+        per_action: 270,
     };
 }
 

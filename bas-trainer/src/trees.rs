@@ -56,7 +56,7 @@ impl Default for ExtraTreesParams {
 /// One node in pre-order layout. A split node at index i has its left child at i + 1 and its
 /// right child at `right` (an absolute index into the forest's node array,
 /// i + 1 < right < end of its tree). A leaf has feature == LEAF and `value` is its prediction;
-/// a split has `value` = threshold and goes LEFT when x[feature] < threshold, else right.
+/// a split has `value` = threshold and goes LEFT when `x[feature] < threshold`, else right.
 /// For a leaf `right` is 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Node {

@@ -46,11 +46,11 @@ pub use shard::{run_merge, MergeArgs, Shard};
 pub struct ExperimentArgs {
     /// Which experiment: pendulum, double-integrator, car-on-hill, anytime, or all.
     pub which: String,
-    /// Output directory; each experiment writes into OUT/<experiment>/.
+    /// Output directory; each experiment writes into `OUT/<experiment>/`.
     #[arg(long)]
     pub out: PathBuf,
-    /// Repetitions (independent sample sets); default: the paper's protocol (100), or the
-    /// quick preset's.
+    /// Repetitions (independent sample sets); default: the paper's protocol (100; car-on-hill
+    /// 10), or the quick preset's.
     #[arg(long)]
     pub reps: Option<usize>,
     /// Test episodes per controller (default 100; the deterministic double integrator and

@@ -97,7 +97,7 @@ pub struct MergeArgs {
     /// (recursively), e.g. the `--out` directories of the shards.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
-    /// Output directory (outputs go to OUT/<experiment>/, as for a single run).
+    /// Output directory (outputs go to `OUT/<experiment>/`, as for a single run).
     #[arg(long)]
     pub out: PathBuf,
 }

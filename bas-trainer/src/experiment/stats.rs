@@ -127,10 +127,13 @@ impl Aggregate {
     }
 }
 
+/// Per `(series index, x bits)`: the x value, each metric's values, the record count.
+type Groups = BTreeMap<(usize, u64), (f64, BTreeMap<String, Vec<f64>>, usize)>;
+
 /// Groups records by `(group, series, x)` and computes statistics over repetitions.
 pub fn aggregate(records: &[Record]) -> Aggregate {
     let mut order: Vec<(String, String)> = Vec::new();
-    let mut by: BTreeMap<(usize, u64), (f64, BTreeMap<String, Vec<f64>>, usize)> = BTreeMap::new();
+    let mut by: Groups = BTreeMap::new();
     for r in records {
         let key = (r.group.clone(), r.series.clone());
         let gi = match order.iter().position(|k| *k == key) {
