@@ -115,7 +115,7 @@ struct TrainArgs {
     /// Discount factor [default: the plant's].
     #[arg(long, allow_negative_numbers = true)]
     gamma: Option<f64>,
-    /// Math kernel of the basis functions: exact (libm) or fast (micromath).
+    /// Math kernel of the basis functions: exact (libm) or fast (approximate exp).
     #[arg(long, default_value = "exact")]
     kernel: String,
     /// LSPI: most policy iterations.

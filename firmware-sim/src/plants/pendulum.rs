@@ -77,9 +77,8 @@ impl Pendulum {
     pub fn derivative(x: &[f64; 2], u: f64) -> [f64; 2] {
         let (th, th_dot) = (x[0], x[1]);
         let (s, c) = th.sin_cos();
-        let num = G * s
-            - ALPHA * MASS_POLE * LENGTH * th_dot * th_dot * (2.0 * th).sin() / 2.0
-            - ALPHA * c * u;
+        // sin(2 theta) / 2 = sin(theta) cos(theta): one trigonometric call per evaluation.
+        let num = G * s - ALPHA * MASS_POLE * LENGTH * th_dot * th_dot * s * c - ALPHA * c * u;
         let den = 4.0 * LENGTH / 3.0 - ALPHA * MASS_POLE * LENGTH * c * c;
         [th_dot, num / den]
     }
