@@ -377,6 +377,9 @@ pub struct NextEval {
     pub value: Vec<f32>,
     /// Next features, when the next action had to be searched (exhaustive).
     pub phi: Option<Vec<f32>>,
+    /// The greedy decision itself, for counting how many change between policies: the
+    /// block, or the searched action's bits.
+    pub decision: Vec<u64>,
 }
 
 /// Samples per parallel work item: fixed, so results do not depend on the thread count.
@@ -421,6 +424,7 @@ impl LinearData {
                     value.extend(v);
                 }
                 Ok(NextEval {
+                    decision: block.iter().map(|&b| b as u64).collect(),
                     block,
                     value,
                     phi: None,
@@ -430,13 +434,15 @@ impl LinearData {
                 let blob = t.blob_with(weights)?;
                 let policy = Policy::new_checked(&blob)?;
                 let sd = policy.state_dim();
-                let parts: Vec<(Vec<f32>, Vec<f32>)> = (0..n.div_ceil(CHUNK))
+                type Part = (Vec<f32>, Vec<f32>, Vec<u64>);
+                let parts: Vec<Part> = (0..n.div_ceil(CHUNK))
                     .into_par_iter()
                     .map(|c| {
                         let mut ctl = bas_runtime::Controller::new(policy.clone());
                         let range = c * CHUNK..((c + 1) * CHUNK).min(n);
                         let mut phi = Vec::with_capacity(range.len() * nf);
                         let mut values = Vec::with_capacity(range.len());
+                        let mut decisions = Vec::with_capacity(range.len());
                         let mut out = [0f32; 1];
                         for i in range {
                             let s = &states[i * sd..(i + 1) * sd];
@@ -448,23 +454,30 @@ impl LinearData {
                                 )
                                 .map(|d| d.action)
                                 .unwrap_or_else(|_| policy.safe_action());
+                            decisions.push(
+                                a.iter()
+                                    .fold(0u64, |h, v| h.rotate_left(32) ^ v.to_bits() as u64),
+                            );
                             let start = phi.len();
                             push_features(&policy, &input(&policy, s, &a), &mut phi);
                             block_values(&phi[start..], w, nf, &mut out);
                             values.push(if self.discount[i] == 0.0 { 0.0 } else { out[0] });
                         }
-                        (phi, values)
+                        (phi, values, decisions)
                     })
                     .collect();
                 let (mut phi, mut value) = (Vec::with_capacity(n * nf), Vec::with_capacity(n));
-                for (p, v) in parts {
+                let mut decision = Vec::with_capacity(n);
+                for (p, v, d) in parts {
                     phi.extend(p);
                     value.extend(v);
+                    decision.extend(d);
                 }
                 Ok(NextEval {
                     block: vec![0; n],
                     value,
                     phi: Some(phi),
+                    decision,
                 })
             }
         }

@@ -191,15 +191,15 @@ pub fn lspi(
     let ridge = cfg.ridge_per_sample * d.len() as f64;
     let mut report = LspiReport::default();
     let mut w = vec![0f32; dim];
-    let mut prev_blocks: Option<Vec<u16>> = None;
+    let mut prev: Option<Vec<u64>> = None;
     progress.set_length(cfg.max_iterations as u64);
     for it in 1..=cfg.max_iterations {
         let next = d.greedy_next(t, &w)?;
-        let changed = match &prev_blocks {
+        let changed = match &prev {
             None => next.block.iter().filter(|&&b| b != 0).count(),
-            Some(p) => p.iter().zip(&next.block).filter(|(a, b)| a != b).count(),
+            Some(p) => p.iter().zip(&next.decision).filter(|(a, b)| a != b).count(),
         };
-        if prev_blocks.is_some() && changed == 0 && next.phi.is_none() {
+        if prev.is_some() && changed == 0 {
             // The policy did not change, so LSTDQ would return the same weights.
             report.converged = true;
             break;
@@ -221,7 +221,7 @@ pub fn lspi(
             .fold(0f64, |m, (&a, &b)| m.max((a as f64 - b as f64).abs()));
         w = new;
         report.iterations = it;
-        prev_blocks = Some(next.block);
+        prev = Some(next.decision);
         progress.inc(1);
         if moved <= cfg.tolerance * scale {
             report.converged = true;

@@ -232,16 +232,7 @@ fn write_trace(path: &Path, report: &Report) -> Result<(), SimError> {
         path: path.to_path_buf(),
         source,
     };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(err)?;
-    report
-        .write_trace_csv(io::BufWriter::new(tmp.as_file_mut()))
-        .map_err(err)?;
-    tmp.persist(path).map_err(|e| err(e.error))?;
-    Ok(())
+    firmware_sim::atomic::write_with(path, |w| report.write_trace_csv(w)).map_err(err)
 }
 
 fn human_summary(r: &Report, bits: u8) -> String {
