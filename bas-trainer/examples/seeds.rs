@@ -11,19 +11,45 @@ use firmware_sim::plants::{build, Domain, Outcome, Plant, PlantConfig};
 /// the start-state spread matters.
 struct FromRest(Box<dyn Plant>);
 impl Plant for FromRest {
-    fn name(&self) -> &'static str { self.0.name() }
-    fn state_dim(&self) -> usize { self.0.state_dim() }
-    fn action_dim(&self) -> usize { self.0.action_dim() }
-    fn action_range(&self, i: usize) -> (f64, f64) { self.0.action_range(i) }
-    fn control_period(&self) -> f64 { self.0.control_period() }
-    fn discount(&self) -> f64 { self.0.discount() }
-    fn goal_task(&self) -> bool { self.0.goal_task() }
-    fn test_horizon(&self) -> usize { self.0.test_horizon() }
-    fn training_horizon(&self) -> usize { self.0.training_horizon() }
-    fn training_start(&self, rng: &mut dyn rand::RngCore, out: &mut [f64]) { self.0.training_start(rng, out) }
-    fn test_start(&self, _rng: &mut dyn rand::RngCore, out: &mut [f64]) { out.iter_mut().for_each(|x| *x = 0.0) }
-    fn step(&self, s: &[f64], a: &[f64], rng: &mut dyn rand::RngCore, n: &mut [f64]) -> Outcome { self.0.step(s, a, rng, n) }
-    fn state_names(&self) -> &'static [&'static str] { self.0.state_names() }
+    fn name(&self) -> &'static str {
+        self.0.name()
+    }
+    fn state_dim(&self) -> usize {
+        self.0.state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.0.action_dim()
+    }
+    fn action_range(&self, i: usize) -> (f64, f64) {
+        self.0.action_range(i)
+    }
+    fn control_period(&self) -> f64 {
+        self.0.control_period()
+    }
+    fn discount(&self) -> f64 {
+        self.0.discount()
+    }
+    fn goal_task(&self) -> bool {
+        self.0.goal_task()
+    }
+    fn test_horizon(&self) -> usize {
+        self.0.test_horizon()
+    }
+    fn training_horizon(&self) -> usize {
+        self.0.training_horizon()
+    }
+    fn training_start(&self, rng: &mut dyn rand::RngCore, out: &mut [f64]) {
+        self.0.training_start(rng, out)
+    }
+    fn test_start(&self, _rng: &mut dyn rand::RngCore, out: &mut [f64]) {
+        out.iter_mut().for_each(|x| *x = 0.0)
+    }
+    fn step(&self, s: &[f64], a: &[f64], rng: &mut dyn rand::RngCore, n: &mut [f64]) -> Outcome {
+        self.0.step(s, a, rng, n)
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        self.0.state_names()
+    }
 }
 
 fn main() {

@@ -7,9 +7,8 @@
 
 use bas_runtime::{BasisSpec, PolicySpec, TreeNodeSpec, MAX_INPUTS};
 use nalgebra::{DMatrix, DVector};
-use rayon::prelude::*;
 
-use crate::dataset::{input, LinearData, Template, CHUNK};
+use crate::dataset::{input, LinearData, Template};
 use crate::error::{Result, TrainError};
 use crate::expand::BinarySample;
 use crate::lspi::solve;
@@ -251,33 +250,31 @@ pub fn fqi_trees(
     let mut prev_y: Vec<f64> = vec![0.0; n];
     progress.set_length(cfg.iterations as u64);
     for it in 1..=cfg.iterations {
-        // Targets from the previous iteration's forests (Q_0 = 0).
-        let y: Vec<f64> = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .flat_map_iter(|c| {
-                let forests = &forests;
-                (c * CHUNK..((c + 1) * CHUNK).min(n)).map(move |i| {
-                    let g = d.discount[i];
-                    let best = if g == 0.0 {
-                        0.0
+        // Targets from the previous iteration's forests (Q_0 = 0): every block's value at
+        // every next input, forest by forest (see `Forest::predict_rows`).
+        let values: Vec<Option<Vec<f32>>> = forests
+            .iter()
+            .map(|f| f.as_ref().map(|f| f.predict_rows(&d.z_next, k)))
+            .collect();
+        let y: Vec<f64> = (0..n)
+            .map(|i| {
+                let g = d.discount[i];
+                let best = if g == 0.0 {
+                    0.0
+                } else {
+                    let mut best = f64::NEG_INFINITY;
+                    for (b, v) in values.iter().enumerate() {
+                        if d.allowed[i] & (1 << b) != 0 {
+                            best = best.max(v.as_ref().map_or(0.0, |v| v[i] as f64));
+                        }
+                    }
+                    if best.is_finite() {
+                        best
                     } else {
-                        let zn = &d.z_next[i * k..(i + 1) * k];
-                        let mut best = f64::NEG_INFINITY;
-                        for (b, f) in forests.iter().enumerate() {
-                            if d.allowed[i] & (1 << b) == 0 {
-                                continue;
-                            }
-                            let v = f.as_ref().map_or(0.0, |f| f.predict(zn) as f64);
-                            best = best.max(v);
-                        }
-                        if best.is_finite() {
-                            best
-                        } else {
-                            0.0
-                        }
-                    };
-                    d.reward[i] + g * best
-                })
+                        0.0
+                    }
+                };
+                d.reward[i] + g * best
             })
             .collect();
         let mut new = Vec::with_capacity(d.blocks);

@@ -111,6 +111,34 @@ impl Forest {
         x.par_chunks(d).map(|row| self.predict(row)).collect()
     }
 
+    /// Predictions for `x.len() / d` row-major rows, tree by tree within fixed chunks of
+    /// rows, so that each tree's nodes stay in cache while a chunk walks it (a forest of
+    /// 100 large trees does not fit in cache; row by row, every walk misses). Equal, bit
+    /// for bit, to [`predict`](Self::predict) on each row: the same sum in the same order.
+    ///
+    /// # Panics
+    /// If `d == 0` or `x.len()` is not a multiple of `d`.
+    pub fn predict_rows(&self, x: &[f32], d: usize) -> Vec<f32> {
+        assert!(d > 0 && x.len() % d == 0, "x.len() must be a multiple of d");
+        if self.roots.is_empty() {
+            return vec![0.0; x.len() / d];
+        }
+        const ROWS: usize = 4096;
+        let trees = self.roots.len() as f64;
+        x.par_chunks(ROWS * d)
+            .flat_map_iter(|rows| {
+                // `Sum for f64` starts from -0.0; so does this, to stay identical.
+                let mut sum = vec![-0.0f64; rows.len() / d];
+                for &r in &self.roots {
+                    for (s, row) in sum.iter_mut().zip(rows.chunks_exact(d)) {
+                        *s += f64::from(self.nodes[self.leaf_index(r, row)].value);
+                    }
+                }
+                sum.into_iter().map(move |s| (s / trees) as f32)
+            })
+            .collect()
+    }
+
     /// Number of trees.
     pub fn n_trees(&self) -> usize {
         self.roots.len()
@@ -1258,5 +1286,19 @@ mod test {
             deepest == MAX_DEPTH,
             "the data should want a deeper tree: {deepest}"
         );
+    }
+
+    #[test]
+    fn predict_rows_equals_predict() {
+        let n = 9000;
+        let x: Vec<f32> = (0..n * 2)
+            .map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0)
+            .collect();
+        let y: Vec<f64> = (0..n).map(|i| (x[2 * i] * x[2 * i + 1]) as f64).collect();
+        let forest = fit(&x, 2, &y, &params(7, 2), 3).unwrap();
+        let rows = forest.predict_rows(&x, 2);
+        for (i, v) in rows.iter().enumerate() {
+            assert_eq!(v.to_bits(), forest.predict(&x[2 * i..2 * i + 2]).to_bits());
+        }
     }
 }
