@@ -4,32 +4,89 @@
 //! `f32`, so that loading is a length check and every later read is a 4-byte load from
 //! the blob itself: nothing is copied into RAM, and no alignment is assumed.
 
+use core::marker::PhantomData;
+
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::Error;
 
-/// A borrowed array of little-endian `f32`s inside a policy blob.
-///
-/// Reads never panic: an index past the end reads as `0.0` (loading has already checked
-/// every length, so a validated policy never does that).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct F32s<'a> {
-    bytes: &'a [u8],
+/// A 4-byte number a blob stores little-endian.
+pub trait Word: Copy {
+    /// What a read past the end gives.
+    const ZERO: Self;
+    /// Decodes little-endian bytes.
+    fn from_le(bytes: [u8; 4]) -> Self;
 }
 
-impl<'a> F32s<'a> {
+impl Word for f32 {
+    const ZERO: f32 = 0.0;
+    #[inline]
+    fn from_le(bytes: [u8; 4]) -> f32 {
+        f32::from_le_bytes(bytes)
+    }
+}
+
+impl Word for u32 {
+    const ZERO: u32 = 0;
+    #[inline]
+    fn from_le(bytes: [u8; 4]) -> u32 {
+        u32::from_le_bytes(bytes)
+    }
+}
+
+/// A borrowed array of little-endian words inside a policy blob.
+///
+/// Reads never panic: an index past the end reads as zero (loading has already checked
+/// every length, so a validated policy never does that).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Le<'a, T> {
+    bytes: &'a [u8],
+    word: PhantomData<T>,
+}
+
+/// Little-endian `f32`s: weights, levels, thresholds.
+pub type F32s<'a> = Le<'a, f32>;
+/// Little-endian `u32`s: tree roots.
+pub type U32s<'a> = Le<'a, u32>;
+
+impl<T> Default for Le<'_, T> {
+    fn default() -> Self {
+        Le {
+            bytes: &[],
+            word: PhantomData,
+        }
+    }
+}
+
+impl<'a> Le<'a, f32> {
     /// Wraps raw bytes, checking that they hold whole, finite `f32`s.
     pub fn new_checked(bytes: &'a [u8]) -> Result<Self, Error> {
-        if bytes.len() % 4 != 0 {
-            return Err(Error::Malformed);
-        }
-        let view = F32s { bytes };
+        let view = Self::whole(bytes)?;
         if view.iter().all(f32::is_finite) {
             Ok(view)
         } else {
             Err(Error::NonFinite)
         }
     }
+}
+
+impl<'a> Le<'a, u32> {
+    /// Wraps raw bytes, checking that they hold whole `u32`s.
+    pub fn new_checked(bytes: &'a [u8]) -> Result<Self, Error> {
+        Self::whole(bytes)
+    }
+}
+
+impl<'a, T: Word> Le<'a, T> {
+    fn whole(bytes: &'a [u8]) -> Result<Self, Error> {
+        if bytes.len() % 4 != 0 {
+            return Err(Error::Malformed);
+        }
+        Ok(Le {
+            bytes,
+            word: PhantomData,
+        })
+    }
 
     /// Number of values.
     #[inline]
@@ -43,37 +100,38 @@ impl<'a> F32s<'a> {
         self.bytes.is_empty()
     }
 
-    /// Value `i`, or `0.0` past the end.
+    /// Value `i`, or zero past the end.
     #[inline]
-    pub fn get(&self, i: usize) -> f32 {
+    pub fn get(&self, i: usize) -> T {
         match i
             .checked_mul(4)
             .and_then(|s| self.bytes.get(s..s.checked_add(4)?))
         {
-            Some(&[a, b, c, d]) => f32::from_le_bytes([a, b, c, d]),
-            _ => 0.0,
+            Some(&[a, b, c, d]) => T::from_le([a, b, c, d]),
+            _ => T::ZERO,
         }
     }
 
     /// The values from `start`, `len` of them (clipped to what exists).
     #[inline]
-    pub fn sub(&self, start: usize, len: usize) -> F32s<'a> {
+    pub fn sub(&self, start: usize, len: usize) -> Self {
         let s = start.saturating_mul(4).min(self.bytes.len());
         let e = start
             .saturating_add(len)
             .saturating_mul(4)
             .min(self.bytes.len());
-        F32s {
+        Le {
             bytes: self.bytes.get(s..e).unwrap_or(&[]),
+            word: PhantomData,
         }
     }
 
     /// All values in order.
     #[inline]
-    pub fn iter(&self) -> impl Iterator<Item = f32> + 'a {
+    pub fn iter(&self) -> impl Iterator<Item = T> + 'a {
         self.bytes.chunks_exact(4).map(|c| match *c {
-            [a, b, c, d] => f32::from_le_bytes([a, b, c, d]),
-            _ => 0.0,
+            [a, b, c, d] => T::from_le([a, b, c, d]),
+            _ => T::ZERO,
         })
     }
 
@@ -83,84 +141,21 @@ impl<'a> F32s<'a> {
     }
 }
 
-impl Serialize for F32s<'_> {
+impl<T> Serialize for Le<'_, T> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_bytes(self.bytes)
     }
 }
 
-impl<'de: 'a, 'a> Deserialize<'de> for F32s<'a> {
+impl<'de: 'a, 'a, T> Deserialize<'de> for Le<'a, T> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        // Finiteness is checked by the policy's `new_checked`, which knows what each
-        // array is for; here we only borrow.
+        // Contents (finiteness, lengths) are checked by the policy's `new_checked`,
+        // which knows what each array is for; here we only borrow.
         let bytes = <&'a [u8]>::deserialize(d)?;
-        Ok(F32s { bytes })
-    }
-}
-
-/// A borrowed array of little-endian `u32`s inside a policy blob.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct U32s<'a> {
-    bytes: &'a [u8],
-}
-
-impl<'a> U32s<'a> {
-    /// Wraps raw bytes, checking that they hold whole `u32`s.
-    pub fn new_checked(bytes: &'a [u8]) -> Result<Self, Error> {
-        if bytes.len() % 4 != 0 {
-            return Err(Error::Malformed);
-        }
-        Ok(U32s { bytes })
-    }
-
-    /// Number of values.
-    #[inline]
-    pub fn len(&self) -> usize {
-        self.bytes.len() / 4
-    }
-
-    /// `true` when there are no values.
-    #[inline]
-    pub fn is_empty(&self) -> bool {
-        self.bytes.is_empty()
-    }
-
-    /// Value `i`, or `0` past the end.
-    #[inline]
-    pub fn get(&self, i: usize) -> u32 {
-        match i
-            .checked_mul(4)
-            .and_then(|s| self.bytes.get(s..s.checked_add(4)?))
-        {
-            Some(&[a, b, c, d]) => u32::from_le_bytes([a, b, c, d]),
-            _ => 0,
-        }
-    }
-
-    /// All values in order.
-    pub fn iter(&self) -> impl Iterator<Item = u32> + 'a {
-        self.bytes.chunks_exact(4).map(|c| match *c {
-            [a, b, c, d] => u32::from_le_bytes([a, b, c, d]),
-            _ => 0,
+        Ok(Le {
+            bytes,
+            word: PhantomData,
         })
-    }
-
-    /// The raw bytes.
-    pub fn as_bytes(&self) -> &'a [u8] {
-        self.bytes
-    }
-}
-
-impl Serialize for U32s<'_> {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_bytes(self.bytes)
-    }
-}
-
-impl<'de: 'a, 'a> Deserialize<'de> for U32s<'a> {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let bytes = <&'a [u8]>::deserialize(d)?;
-        Ok(U32s { bytes })
     }
 }
 
