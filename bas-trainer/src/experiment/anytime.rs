@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::stats::Aggregate;
 use super::{derive_seed, evaluate, pm, Common, Headline, Job, Record};
 use crate::error::Result;
-use crate::plot::{self, LineChart, Series};
+use crate::plot::{self, LineChart};
 use crate::presets::ControllerChoice;
 use crate::{train_random, Algo, TrainConfig};
 
@@ -113,25 +113,7 @@ impl Protocol {
             y_label: y.into(),
             log_x: false,
             y_range: None,
-            series: agg
-                .series("anytime")
-                .iter()
-                .map(|s| Series {
-                    name: s.clone(),
-                    points: agg
-                        .curve("anytime", s, metric)
-                        .into_iter()
-                        .map(|(x, st)| {
-                            (
-                                x,
-                                scale * st.mean,
-                                scale * (st.mean - st.ci95),
-                                scale * (st.mean + st.ci95),
-                            )
-                        })
-                        .collect(),
-                })
-                .collect(),
+            series: agg.ci_series("anytime", metric, scale),
         };
         plot::line_chart(
             &dir.join("return_vs_budget"),

@@ -23,7 +23,7 @@ use super::stats::Aggregate;
 use super::{derive_seed, deterministic_tests, evaluate_full, Common, Headline, Job, Record};
 use crate::error::Result;
 use crate::fqi::FqiConfig;
-use crate::plot::{self, LineChart, Series};
+use crate::plot::{self, LineChart};
 use crate::presets::ControllerChoice;
 use crate::samples::{collect, ActionSet, Samples};
 use crate::trees::ExtraTreesParams;
@@ -201,25 +201,7 @@ impl Protocol {
             y_label: y.into(),
             log_x: true,
             y_range: None,
-            series: agg
-                .series("learning")
-                .iter()
-                .map(|s| Series {
-                    name: s.clone(),
-                    points: agg
-                        .curve("learning", s, metric)
-                        .into_iter()
-                        .map(|(x, st)| {
-                            (
-                                x,
-                                scale * st.mean,
-                                scale * (st.mean - st.ci95),
-                                scale * (st.mean + st.ci95),
-                            )
-                        })
-                        .collect(),
-                })
-                .collect(),
+            series: agg.ci_series("learning", metric, scale),
         };
         plot::line_chart(
             &dir.join("steps_to_goal"),

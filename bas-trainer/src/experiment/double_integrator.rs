@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use super::stats::Aggregate;
 use super::{derive_seed, deterministic_tests, evaluate_full, pm, Common, Headline, Job, Record};
 use crate::error::Result;
-use crate::plot::{self, LineChart, Series};
+use crate::plot::{self, LineChart};
 use crate::{train_random, Algo, TrainConfig};
 
 /// Settings of the double-integrator experiment.
@@ -155,25 +155,7 @@ impl Protocol {
             y_label: y.into(),
             log_x: true,
             y_range: None,
-            series: agg
-                .series("learning")
-                .iter()
-                .map(|s| Series {
-                    name: s.clone(),
-                    points: agg
-                        .curve("learning", s, metric)
-                        .into_iter()
-                        .map(|(x, st)| {
-                            (
-                                x,
-                                scale * st.mean,
-                                scale * (st.mean - st.ci95),
-                                scale * (st.mean + st.ci95),
-                            )
-                        })
-                        .collect(),
-                })
-                .collect(),
+            series: agg.ci_series("learning", metric, scale),
         };
         plot::line_chart(
             &dir.join("learning_curves"),

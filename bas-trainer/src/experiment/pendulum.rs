@@ -23,7 +23,7 @@ use super::stats::Aggregate;
 use super::{derive_seed, evaluate_full, pm, Common, Headline, Job, Record};
 use crate::error::Result;
 use crate::fqi::FqiConfig;
-use crate::plot::{self, HistPanel, LineChart, Series};
+use crate::plot::{self, HistPanel, LineChart};
 use crate::{train_random, Algo, TrainConfig};
 
 /// Settings of the pendulum experiment.
@@ -258,25 +258,7 @@ impl Protocol {
                     y_label: y.into(),
                     log_x,
                     y_range: None,
-                    series: agg
-                        .series(group)
-                        .iter()
-                        .map(|s| Series {
-                            name: s.clone(),
-                            points: agg
-                                .curve(group, s, metric)
-                                .into_iter()
-                                .map(|(x, st)| {
-                                    (
-                                        x,
-                                        scale * st.mean,
-                                        scale * (st.mean - st.ci95),
-                                        scale * (st.mean + st.ci95),
-                                    )
-                                })
-                                .collect(),
-                        })
-                        .collect(),
+                    series: agg.ci_series(group, metric, scale),
                 }
             };
         let n = self.common.reps;

@@ -117,6 +117,28 @@ impl Aggregate {
         out
     }
 
+    /// One plot series per series of `group`: `metric`'s mean and 95% band, times `scale`.
+    pub fn ci_series(&self, group: &str, metric: &str, scale: f64) -> Vec<crate::plot::Series> {
+        self.series(group)
+            .iter()
+            .map(|s| crate::plot::Series {
+                name: s.clone(),
+                points: self
+                    .curve(group, s, metric)
+                    .into_iter()
+                    .map(|(x, st)| {
+                        (
+                            x,
+                            scale * st.mean,
+                            scale * (st.mean - st.ci95),
+                            scale * (st.mean + st.ci95),
+                        )
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+
     /// `(x, stat)` of `metric` along `(group, series)`.
     pub fn curve(&self, group: &str, series: &str, metric: &str) -> Vec<(f64, Stat)> {
         self.points
