@@ -110,15 +110,11 @@ pub fn fqi_least_squares(
         if new.iter().any(|v| !v.is_finite()) {
             return Err(TrainError::Learning("FQI weights are not finite".into()));
         }
-        let scale = 1.0 + new.iter().fold(0f64, |m, &v| m.max((v as f64).abs()));
-        let moved = new
-            .iter()
-            .zip(&w)
-            .fold(0f64, |m, (&a, &b)| m.max((a as f64 - b as f64).abs()));
+        let settled = crate::lspi::settled(&new, &w, cfg.tolerance);
         w = new;
         report.iterations = it;
         progress.inc(1);
-        if moved <= cfg.tolerance * scale {
+        if settled {
             report.converged = true;
             break;
         }

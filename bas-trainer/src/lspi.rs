@@ -176,6 +176,17 @@ pub fn solve(
     Ok(x)
 }
 
+/// Whether no weight moved from `old` to `new` by more than `tolerance * (1 + max |new|)`:
+/// the stopping rule of LSPI and least-squares FQI.
+pub fn settled(new: &[f32], old: &[f32], tolerance: f64) -> bool {
+    let scale = 1.0 + new.iter().fold(0f64, |m, &v| m.max((v as f64).abs()));
+    let moved = new
+        .iter()
+        .zip(old)
+        .fold(0f64, |m, (&a, &b)| m.max((a as f64 - b as f64).abs()));
+    moved <= tolerance * scale
+}
+
 /// Runs LSPI from the zero-weight policy; returns the weights (`blocks x features`).
 pub fn lspi(
     d: &LinearData,
@@ -214,16 +225,12 @@ pub fn lspi(
         if new.iter().any(|v| !v.is_finite()) {
             return Err(TrainError::Learning("weights overflow f32".into()));
         }
-        let scale = 1.0 + new.iter().fold(0f64, |m, &v| m.max((v as f64).abs()));
-        let moved = new
-            .iter()
-            .zip(&w)
-            .fold(0f64, |m, (&a, &b)| m.max((a as f64 - b as f64).abs()));
+        let settled = settled(&new, &w, cfg.tolerance);
         w = new;
         report.iterations = it;
         prev = Some(next.decision);
         progress.inc(1);
-        if moved <= cfg.tolerance * scale {
+        if settled {
             report.converged = true;
             break;
         }
