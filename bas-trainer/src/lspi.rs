@@ -44,8 +44,9 @@ impl Default for LspiConfig {
 pub struct LspiReport {
     /// Policy iterations run.
     pub iterations: usize,
-    /// Next-state decisions that changed at each iteration (the first counts every
-    /// decision that differs from the zero-weight initial policy).
+    /// Entry `k`: how many greedy next-state decisions (one per sample) differ between
+    /// the policy learned at iteration `k + 1` and the one before it (the zero-weight
+    /// policy for the first). A 0 means the policy stopped changing.
     pub changed: Vec<usize>,
     /// Whether it stopped by convergence rather than the iteration cap.
     pub converged: bool,
@@ -206,16 +207,15 @@ pub fn lspi(
     progress.set_length(cfg.max_iterations as u64);
     for it in 1..=cfg.max_iterations {
         let next = d.greedy_next(t, &w)?;
-        let changed = match &prev {
-            None => next.block.iter().filter(|&&b| b != 0).count(),
-            Some(p) => p.iter().zip(&next.decision).filter(|(a, b)| a != b).count(),
-        };
-        if prev.is_some() && changed == 0 {
-            // The policy did not change, so LSTDQ would return the same weights.
-            report.converged = true;
-            break;
+        if let Some(p) = &prev {
+            let changed = p.iter().zip(&next.decision).filter(|(a, b)| a != b).count();
+            report.changed.push(changed);
+            if changed == 0 {
+                // The policy did not change, so LSTDQ would return the same weights.
+                report.converged = true;
+                break;
+            }
         }
-        report.changed.push(changed);
         let mut a = &fixed.a - discounted_part(d, &next);
         for i in 0..dim {
             a[(i, i)] += ridge;
