@@ -5,38 +5,14 @@ use bas_runtime::{Controller, Policy};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::{train_random, Algo, TrainConfig};
 use firmware_sim::closed_loop::{run, LoopConfig};
-use firmware_sim::plants::{build, Domain, Outcome, Plant, PlantConfig};
+use firmware_sim::plants::{build, Domain, Outcome, Plant, PlantConfig, PlantSpec};
 
 /// The plant with every test episode started at the equilibrium (0, 0), to see how much
 /// the start-state spread matters.
 struct FromRest(Box<dyn Plant>);
 impl Plant for FromRest {
-    fn name(&self) -> &'static str {
-        self.0.name()
-    }
-    fn state_dim(&self) -> usize {
-        self.0.state_dim()
-    }
-    fn action_dim(&self) -> usize {
-        self.0.action_dim()
-    }
-    fn action_range(&self, i: usize) -> (f64, f64) {
-        self.0.action_range(i)
-    }
-    fn control_period(&self) -> f64 {
-        self.0.control_period()
-    }
-    fn discount(&self) -> f64 {
-        self.0.discount()
-    }
-    fn goal_task(&self) -> bool {
-        self.0.goal_task()
-    }
-    fn test_horizon(&self) -> usize {
-        self.0.test_horizon()
-    }
-    fn training_horizon(&self) -> usize {
-        self.0.training_horizon()
+    fn spec(&self) -> PlantSpec {
+        self.0.spec()
     }
     fn training_start(&self, rng: &mut dyn rand::RngCore, out: &mut [f64]) {
         self.0.training_start(rng, out)
@@ -46,9 +22,6 @@ impl Plant for FromRest {
     }
     fn step(&self, s: &[f64], a: &[f64], rng: &mut dyn rand::RngCore, n: &mut [f64]) -> Outcome {
         self.0.step(s, a, rng, n)
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        self.0.state_names()
     }
 }
 

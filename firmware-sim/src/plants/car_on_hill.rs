@@ -16,7 +16,9 @@
 //! find agreement within 5e-5 with an independent 1 us Euler reference. At about 400 derivative evaluations per 0.1 s period the cost is
 //! negligible on the host.
 
-use super::{rk4, rk4_step, saturate, uniform_noise, Outcome, Plant, PlantError, Termination};
+use super::{
+    rk4, rk4_step, saturate, uniform_noise, Outcome, Plant, PlantError, PlantSpec, Termination,
+};
 
 /// Canonical name.
 pub const NAME: &str = "car-on-hill";
@@ -162,33 +164,19 @@ impl CarOnHill {
 }
 
 impl Plant for CarOnHill {
-    fn name(&self) -> &'static str {
-        NAME
-    }
-    fn state_dim(&self) -> usize {
-        2
-    }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn action_range(&self, _i: usize) -> (f64, f64) {
-        (-MAX_THRUST, MAX_THRUST)
-    }
-    fn control_period(&self) -> f64 {
-        self.period
-    }
-    fn discount(&self) -> f64 {
-        DISCOUNT
-    }
-    fn goal_task(&self) -> bool {
-        true
-    }
-    /// 30 s of simulated time: 300 steps at 0.1 s, 60 at 0.5 s.
-    fn test_horizon(&self) -> usize {
-        (HORIZON_SECONDS / self.period).round() as usize
-    }
-    fn training_horizon(&self) -> usize {
-        self.test_horizon()
+    /// Horizons are 30 s of simulated time: 300 steps at 0.1 s, 60 at 0.5 s.
+    fn spec(&self) -> PlantSpec {
+        let horizon = (HORIZON_SECONDS / self.period).round() as usize;
+        PlantSpec {
+            name: NAME,
+            state_names: &["p", "v"],
+            action_ranges: &[(-MAX_THRUST, MAX_THRUST)],
+            control_period: self.period,
+            discount: DISCOUNT,
+            goal_task: true,
+            test_horizon: horizon,
+            training_horizon: horizon,
+        }
     }
     /// Uniform over p in [-1, 1) and v in [-3, 3]: Ernst et al. drew their one-step transitions
     /// from the whole state space rather than from episodes starting in the valley.
@@ -212,9 +200,6 @@ impl Plant for CarOnHill {
         let x = Self::integrate([state[0], state[1]], u, self.substeps());
         next[..2].copy_from_slice(&x);
         Self::score(&x)
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        &["p", "v"]
     }
 }
 

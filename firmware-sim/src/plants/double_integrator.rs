@@ -7,7 +7,7 @@
 //! `v(t) = v + a t`; evaluating it at `t = dt` is exact up to floating-point rounding, which
 //! no sub-stepping scheme could improve on.
 
-use super::{saturate, uniform_noise, Outcome, Plant, PlantError, Termination};
+use super::{saturate, uniform_noise, Outcome, Plant, PlantError, PlantSpec, Termination};
 
 /// Canonical name.
 pub const NAME: &str = "double-integrator";
@@ -73,32 +73,17 @@ impl DoubleIntegrator {
 }
 
 impl Plant for DoubleIntegrator {
-    fn name(&self) -> &'static str {
-        NAME
-    }
-    fn state_dim(&self) -> usize {
-        2
-    }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn action_range(&self, _i: usize) -> (f64, f64) {
-        (-MAX_ACCEL, MAX_ACCEL)
-    }
-    fn control_period(&self) -> f64 {
-        CONTROL_PERIOD
-    }
-    fn discount(&self) -> f64 {
-        DISCOUNT
-    }
-    fn goal_task(&self) -> bool {
-        false
-    }
-    fn test_horizon(&self) -> usize {
-        TEST_HORIZON
-    }
-    fn training_horizon(&self) -> usize {
-        TRAINING_HORIZON
+    fn spec(&self) -> PlantSpec {
+        PlantSpec {
+            name: NAME,
+            state_names: &["p", "v"],
+            action_ranges: &[(-MAX_ACCEL, MAX_ACCEL)],
+            control_period: CONTROL_PERIOD,
+            discount: DISCOUNT,
+            goal_task: false,
+            test_horizon: TEST_HORIZON,
+            training_horizon: TRAINING_HORIZON,
+        }
     }
     /// Uniform over the whole operating range `[-1, 1]^2`.
     fn training_start(&self, rng: &mut dyn rand::RngCore, out: &mut [f64]) {
@@ -126,9 +111,6 @@ impl Plant for DoubleIntegrator {
         ];
         next[..2].copy_from_slice(&x);
         Self::score(&x, chosen)
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        &["p", "v"]
     }
 }
 

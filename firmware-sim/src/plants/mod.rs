@@ -61,24 +61,8 @@ pub struct Outcome {
 /// dimension; `state` and `next` must hold at least [`state_dim`](Plant::state_dim) values
 /// and `action` at least [`action_dim`](Plant::action_dim) (implementations panic otherwise).
 pub trait Plant: Send + Sync {
-    /// Canonical name: `"pendulum"`, `"double-integrator"` or `"car-on-hill"`.
-    fn name(&self) -> &'static str;
-    /// Number of state variables (at most [`MAX_STATE`]).
-    fn state_dim(&self) -> usize;
-    /// Number of action variables (at most [`MAX_ACTION`]).
-    fn action_dim(&self) -> usize;
-    /// Inclusive range `(min, max)` of action variable `i`.
-    fn action_range(&self, i: usize) -> (f64, f64);
-    /// Control period in seconds: the time one [`step`](Plant::step) simulates.
-    fn control_period(&self) -> f64;
-    /// Discount factor of the task.
-    fn discount(&self) -> f64;
-    /// true when success means reaching a goal (car), false when it means surviving the horizon.
-    fn goal_task(&self) -> bool;
-    /// Evaluation length in steps.
-    fn test_horizon(&self) -> usize;
-    /// Max length of a random training episode.
-    fn training_horizon(&self) -> usize;
+    /// The plant's fixed facts: name, dimensions, ranges, period, discount, horizons.
+    fn spec(&self) -> PlantSpec;
     /// Draws the start state of a training episode into `out`.
     fn training_start(&self, rng: &mut dyn rand::RngCore, out: &mut [f64]);
     /// Draws (or sets, for plants with a fixed test start) the start state of a test episode.
@@ -93,8 +77,72 @@ pub trait Plant: Send + Sync {
         rng: &mut dyn rand::RngCore,
         next: &mut [f64],
     ) -> Outcome;
+
+    /// Canonical name: `"pendulum"`, `"double-integrator"` or `"car-on-hill"`.
+    fn name(&self) -> &'static str {
+        self.spec().name
+    }
+    /// Number of state variables (at most [`MAX_STATE`]).
+    fn state_dim(&self) -> usize {
+        self.spec().state_names.len()
+    }
+    /// Number of action variables (at most [`MAX_ACTION`]).
+    fn action_dim(&self) -> usize {
+        self.spec().action_ranges.len()
+    }
+    /// Inclusive range `(min, max)` of action variable `i` (`(0, 0)` past the last).
+    fn action_range(&self, i: usize) -> (f64, f64) {
+        self.spec()
+            .action_ranges
+            .get(i)
+            .copied()
+            .unwrap_or((0.0, 0.0))
+    }
+    /// Control period in seconds: the time one [`step`](Plant::step) simulates.
+    fn control_period(&self) -> f64 {
+        self.spec().control_period
+    }
+    /// Discount factor of the task.
+    fn discount(&self) -> f64 {
+        self.spec().discount
+    }
+    /// true when success means reaching a goal (car), false when it means surviving the horizon.
+    fn goal_task(&self) -> bool {
+        self.spec().goal_task
+    }
+    /// Evaluation length in steps.
+    fn test_horizon(&self) -> usize {
+        self.spec().test_horizon
+    }
+    /// Max length of a random training episode.
+    fn training_horizon(&self) -> usize {
+        self.spec().training_horizon
+    }
     /// Names of the state variables, for CSV headers and plots (e.g. ["theta", "theta_dot"]).
-    fn state_names(&self) -> &'static [&'static str];
+    fn state_names(&self) -> &'static [&'static str] {
+        self.spec().state_names
+    }
+}
+
+/// What a plant is, apart from its dynamics: one value instead of ten accessors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantSpec {
+    /// Canonical name.
+    pub name: &'static str,
+    /// State variable names; their count is the state dimension.
+    pub state_names: &'static [&'static str],
+    /// Inclusive `(min, max)` of each action variable; their count is the action dimension.
+    pub action_ranges: &'static [(f64, f64)],
+    /// Control period in seconds.
+    pub control_period: f64,
+    /// Discount factor.
+    pub discount: f64,
+    /// Whether success means reaching a goal rather than surviving the horizon.
+    pub goal_task: bool,
+    /// Evaluation length in steps.
+    pub test_horizon: usize,
+    /// Longest random training episode.
+    pub training_horizon: usize,
 }
 
 /// Optional overrides of a plant's defaults; `None` keeps the paper's setting.

@@ -12,7 +12,7 @@
 //! RK4 keeps its full order. Euler at the same step would add an artificial energy drift of
 //! order `w h` per step, which is the same size as the control effects we want to measure.
 
-use super::{rk4, saturate, uniform_noise, Outcome, Plant, PlantError, Termination};
+use super::{rk4, saturate, uniform_noise, Outcome, Plant, PlantError, PlantSpec, Termination};
 
 /// Canonical name.
 pub const NAME: &str = "pendulum";
@@ -110,32 +110,17 @@ impl Pendulum {
 }
 
 impl Plant for Pendulum {
-    fn name(&self) -> &'static str {
-        NAME
-    }
-    fn state_dim(&self) -> usize {
-        2
-    }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn action_range(&self, _i: usize) -> (f64, f64) {
-        (-MAX_FORCE, MAX_FORCE)
-    }
-    fn control_period(&self) -> f64 {
-        CONTROL_PERIOD
-    }
-    fn discount(&self) -> f64 {
-        DISCOUNT
-    }
-    fn goal_task(&self) -> bool {
-        false
-    }
-    fn test_horizon(&self) -> usize {
-        TEST_HORIZON
-    }
-    fn training_horizon(&self) -> usize {
-        TRAINING_HORIZON
+    fn spec(&self) -> PlantSpec {
+        PlantSpec {
+            name: NAME,
+            state_names: &["theta", "theta_dot"],
+            action_ranges: &[(-MAX_FORCE, MAX_FORCE)],
+            control_period: CONTROL_PERIOD,
+            discount: DISCOUNT,
+            goal_task: false,
+            test_horizon: TEST_HORIZON,
+            training_horizon: TRAINING_HORIZON,
+        }
     }
     /// theta and theta_dot each uniform in [-0.2, 0.2]: the paper only says "a randomly
     /// perturbed state close to the equilibrium".
@@ -163,9 +148,6 @@ impl Plant for Pendulum {
         });
         next[..2].copy_from_slice(&x);
         Self::score(&x, chosen)
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        &["theta", "theta_dot"]
     }
 }
 
