@@ -11,7 +11,7 @@ use std::process::ExitCode;
 use bas_runtime::{ActionSpace, MathKernel, Policy, Skew};
 use bas_trainer::expand;
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::samples::{collect, Samples};
+use bas_trainer::samples::{collect_with_progress, Samples};
 use bas_trainer::{atomic, inspect, Algo, Result, TrainConfig, TrainError};
 use clap::{Args, Parser, Subcommand};
 use firmware_sim::plants::{Domain, PlantConfig};
@@ -280,7 +280,9 @@ fn cmd_collect(a: CollectArgs) -> Result<()> {
     cfg.bits = a.bits;
     let plant = cfg.build_plant()?;
     let set = cfg.action_set(plant.as_ref())?;
-    let samples = collect(plant.as_ref(), a.episodes, &set, a.seed);
+    let pb = progress("episodes");
+    let samples = collect_with_progress(plant.as_ref(), a.episodes, &set, a.seed, &pb);
+    pb.finish_and_clear();
     samples.save(&a.out)?;
     eprintln!(
         "wrote {} transitions from {} episodes to {}",
@@ -298,7 +300,16 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
         (None, Some(0)) => return Err(TrainError::Config("--episodes must be at least 1".into())),
         (None, Some(n)) => {
             let plant = cfg.build_plant()?;
-            collect(plant.as_ref(), n, &cfg.action_set(plant.as_ref())?, a.seed)
+            let pb = progress("episodes");
+            let s = collect_with_progress(
+                plant.as_ref(),
+                n,
+                &cfg.action_set(plant.as_ref())?,
+                a.seed,
+                &pb,
+            );
+            pb.finish_and_clear();
+            s
         }
         (None, None) => {
             return Err(TrainError::Config(

@@ -96,6 +96,24 @@ pub fn episode_rng(seed: u64, e: u64) -> ChaCha8Rng {
 /// uniformly random actions from `set` until termination or the plant's training
 /// horizon.
 pub fn collect(plant: &dyn Plant, episodes: usize, set: &ActionSet, seed: u64) -> Samples {
+    collect_with_progress(
+        plant,
+        episodes,
+        set,
+        seed,
+        &indicatif::ProgressBar::hidden(),
+    )
+}
+
+/// [`collect`], advancing `progress` by one per episode.
+pub fn collect_with_progress(
+    plant: &dyn Plant,
+    episodes: usize,
+    set: &ActionSet,
+    seed: u64,
+    progress: &indicatif::ProgressBar,
+) -> Samples {
+    progress.set_length(episodes as u64);
     let sd = plant.state_dim();
     let mut rows = Vec::new();
     let mut a = Vec::new();
@@ -122,6 +140,7 @@ pub fn collect(plant: &dyn Plant, episodes: usize, set: &ActionSet, seed: u64) -
             }
             s = next;
         }
+        progress.inc(1);
     }
     Samples {
         state_dim: sd,

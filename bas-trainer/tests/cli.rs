@@ -46,7 +46,7 @@ fn p(dir: &Path, name: &str) -> String {
 fn collect_train_inspect_expand() {
     let dir = tempfile::tempdir().unwrap();
     let samples = p(dir.path(), "s.csv");
-    ok(&[
+    let out = ok(&[
         "collect",
         "--domain",
         "pendulum",
@@ -57,6 +57,8 @@ fn collect_train_inspect_expand() {
         "--out",
         &samples,
     ]);
+    // In a pipe the progress bar draws nothing: only the summary line.
+    assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
     let text = std::fs::read_to_string(&samples).unwrap();
     assert!(text.starts_with("episode,step,s0,s1,a0,reward,next_s0,next_s1,terminal\n"));
 
