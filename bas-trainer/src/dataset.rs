@@ -179,6 +179,23 @@ pub fn allowed_mask(policy: &Policy<'_>, step: u8) -> u64 {
         .fold(0u64, |m, c| m | (1 << c))
 }
 
+/// Allowed-choice masks of every search step, indexed by step (the last entry is the
+/// step after the final decision, never used as a next step but harmless).
+fn masks_by_step(policy: &Policy<'_>) -> Vec<u64> {
+    (0..=Search::new(policy.actions()).steps())
+        .map(|s| allowed_mask(policy, s))
+        .collect()
+}
+
+/// The allowed mask at each binary sample's next point.
+pub fn next_masks(policy: &Policy<'_>, binary: &[BinarySample]) -> Vec<u64> {
+    let masks = masks_by_step(policy);
+    binary
+        .iter()
+        .map(|b| masks.get(b.next_step as usize).copied().unwrap_or(0))
+        .collect()
+}
+
 /// BAS: the expanded binary samples.
 pub fn bas(binary: &[BinarySample], t: &Template) -> LinearData {
     let p = t.policy();
@@ -206,9 +223,6 @@ pub fn bas(binary: &[BinarySample], t: &Template) -> LinearData {
         phi.extend(a);
         next.extend(b);
     }
-    let masks: Vec<u64> = (0..=Search::new(p.actions()).steps())
-        .map(|s| allowed_mask(&p, s))
-        .collect();
     LinearData {
         features: nf,
         blocks: p.blocks(),
@@ -218,10 +232,7 @@ pub fn bas(binary: &[BinarySample], t: &Template) -> LinearData {
         discount: binary.iter().map(|b| b.discount).collect(),
         next: Next::Cached {
             phi: next,
-            allowed: binary
-                .iter()
-                .map(|b| masks.get(b.next_step as usize).copied().unwrap_or(0))
-                .collect(),
+            allowed: next_masks(&p, binary),
         },
     }
 }
@@ -265,12 +276,8 @@ pub fn discrete(samples: &Samples, t: &Template, gamma: f64) -> Result<LinearDat
             .iter()
             .map(|r| nearest_listed(actions, &r.action) as u16)
             .collect(),
-        reward: samples.rows.iter().map(|r| r.reward).collect(),
-        discount: samples
-            .rows
-            .iter()
-            .map(|r| if r.terminal { 0.0 } else { gamma })
-            .collect(),
+        reward: samples.rewards(),
+        discount: samples.discounts(gamma),
         next: Next::Cached {
             phi: next,
             allowed: vec![all; samples.rows.len()],
@@ -297,12 +304,8 @@ pub fn exhaustive(samples: &Samples, t: &Template, gamma: f64) -> LinearData {
         blocks: 1,
         phi,
         block: vec![0; samples.rows.len()],
-        reward: samples.rows.iter().map(|r| r.reward).collect(),
-        discount: samples
-            .rows
-            .iter()
-            .map(|r| if r.terminal { 0.0 } else { gamma })
-            .collect(),
+        reward: samples.rewards(),
+        discount: samples.discounts(gamma),
         next: Next::Scan { states },
     }
 }
@@ -340,12 +343,8 @@ pub fn aam(samples: &Samples, t: &Template, gamma: f64) -> LinearData {
         blocks: p.blocks(),
         phi,
         block,
-        reward: samples.rows.iter().map(|r| r.reward).collect(),
-        discount: samples
-            .rows
-            .iter()
-            .map(|r| if r.terminal { 0.0 } else { gamma })
-            .collect(),
+        reward: samples.rewards(),
+        discount: samples.discounts(gamma),
         next: Next::Cached {
             phi: next,
             allowed: vec![all; samples.rows.len()],

@@ -149,9 +149,6 @@ impl TreeData {
     pub fn from_binary(binary: &[BinarySample], t: &Template) -> Self {
         let p = t.policy();
         let k = p.inputs();
-        let masks: Vec<u64> = (0..=bas_runtime::Search::new(p.actions()).steps())
-            .map(|s| crate::dataset::allowed_mask(&p, s))
-            .collect();
         let (mut z, mut z_next) = (Vec::new(), Vec::new());
         for b in binary {
             z.extend_from_slice(&input(&p, &b.state, &b.point)[..k]);
@@ -163,10 +160,7 @@ impl TreeData {
             z,
             z_next,
             block: binary.iter().map(|b| b.choice as u16).collect(),
-            allowed: binary
-                .iter()
-                .map(|b| masks.get(b.next_step as usize).copied().unwrap_or(0))
-                .collect(),
+            allowed: crate::dataset::next_masks(&p, binary),
             reward: binary.iter().map(|b| b.reward).collect(),
             discount: binary.iter().map(|b| b.discount).collect(),
         }
@@ -200,12 +194,8 @@ impl TreeData {
                 .map(|r| crate::dataset::nearest_listed(actions, &r.action) as u16)
                 .collect(),
             allowed: vec![(1u64 << p.blocks()) - 1; samples.rows.len()],
-            reward: samples.rows.iter().map(|r| r.reward).collect(),
-            discount: samples
-                .rows
-                .iter()
-                .map(|r| if r.terminal { 0.0 } else { gamma })
-                .collect(),
+            reward: samples.rewards(),
+            discount: samples.discounts(gamma),
         })
     }
 

@@ -161,6 +161,20 @@ impl Samples {
         h
     }
 
+    /// Every transition's reward, in order.
+    pub fn rewards(&self) -> Vec<f64> {
+        self.rows.iter().map(|r| r.reward).collect()
+    }
+
+    /// Every transition's discount for learning: `gamma`, or 0 where the next state is
+    /// terminal (nothing to bootstrap from).
+    pub fn discounts(&self, gamma: f64) -> Vec<f64> {
+        self.rows
+            .iter()
+            .map(|r| if r.terminal { 0.0 } else { gamma })
+            .collect()
+    }
+
     /// Checks that the set is non-empty, of one shape, and finite.
     pub fn validate(&self) -> Result<()> {
         if self.rows.is_empty() {
