@@ -1,27 +1,66 @@
-//! Pendulum BAS-LSPI across training seeds: success at 10 N and 20 N, mean force.
+//! Pendulum policies across training seeds: success at 10 N and 20 N, mean force.
+//!
 //! `cargo run --release -p bas-trainer --example seeds -- [episodes] [seeds] [algo] [controller]`
-//! (`FROM_REST=1` starts every test episode at (0, 0) instead of the plant's random start).
+//! (defaults 1000 10 lspi bas). Knobs, for studying what makes a policy robust:
+//! `RIDGE=x` (ridge per sample, default the trainer's), `START=w` (training episodes start
+//! with theta and theta_dot uniform in [-w, w], default the plant's 0.2), `TESTS=n` (test
+//! episodes per noise level, default 100), `FROM_REST=1` (test episodes start at (0, 0)).
+//! Seeds run in parallel; the last two lines summarise each noise level.
 use bas_runtime::{Controller, Policy};
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::{train_random, Algo, TrainConfig};
+use bas_trainer::{samples, train, Algo, TrainConfig};
 use firmware_sim::closed_loop::{run, LoopConfig};
 use firmware_sim::plants::{build, Domain, Outcome, Plant, PlantConfig, PlantSpec};
+use rayon::prelude::*;
 
-/// The plant with every test episode started at the equilibrium (0, 0), to see how much
-/// the start-state spread matters.
-struct FromRest(Box<dyn Plant>);
-impl Plant for FromRest {
+/// The pendulum with other start distributions: training starts uniform in
+/// `[-train_start, train_start]^2` when given, test starts at rest when `from_rest`.
+struct Starts {
+    plant: Box<dyn Plant>,
+    train_start: Option<f64>,
+    from_rest: bool,
+}
+
+impl Plant for Starts {
     fn spec(&self) -> PlantSpec {
-        self.0.spec()
+        self.plant.spec()
     }
     fn training_start(&self, rng: &mut dyn rand::RngCore, out: &mut [f64]) {
-        self.0.training_start(rng, out)
+        use rand::Rng;
+        match self.train_start {
+            Some(w) => out.iter_mut().for_each(|x| *x = rng.random_range(-w..=w)),
+            None => self.plant.training_start(rng, out),
+        }
     }
-    fn test_start(&self, _rng: &mut dyn rand::RngCore, out: &mut [f64]) {
-        out.iter_mut().for_each(|x| *x = 0.0)
+    fn test_start(&self, rng: &mut dyn rand::RngCore, out: &mut [f64]) {
+        if self.from_rest {
+            out.iter_mut().for_each(|x| *x = 0.0)
+        } else {
+            self.plant.test_start(rng, out)
+        }
     }
     fn step(&self, s: &[f64], a: &[f64], rng: &mut dyn rand::RngCore, n: &mut [f64]) -> Outcome {
-        self.0.step(s, a, rng, n)
+        self.plant.step(s, a, rng, n)
+    }
+}
+
+fn env<T: std::str::FromStr>(key: &str) -> Option<T> {
+    let v = std::env::var(key).ok()?;
+    Some(
+        v.parse()
+            .unwrap_or_else(|_| panic!("{key}={v}: not a number")),
+    )
+}
+
+fn pendulum(noise: f64, train_start: Option<f64>) -> Starts {
+    let config = PlantConfig {
+        noise: Some(noise),
+        period: None,
+    };
+    Starts {
+        plant: build(Domain::Pendulum, &config).expect("pendulum"),
+        train_start,
+        from_rest: std::env::var_os("FROM_REST").is_some(),
     }
 }
 
@@ -33,43 +72,53 @@ fn main() {
     let ctl: ControllerChoice = args
         .get(4)
         .map_or(ControllerChoice::Bas, |s| s.parse().unwrap());
-    for seed in 0..seeds {
-        let cfg = TrainConfig::new(Domain::Pendulum, algo, ctl);
-        let t = train_random(&cfg, episodes, seed, &indicatif::ProgressBar::hidden()).unwrap();
-        let mut line = format!("seed {seed}:");
-        for noise in [10.0, 20.0] {
-            let plant = build(
-                Domain::Pendulum,
-                &PlantConfig {
-                    noise: Some(noise),
-                    period: None,
-                },
-            )
-            .unwrap();
-            let plant: Box<dyn Plant> = if std::env::var_os("FROM_REST").is_some() {
-                Box::new(FromRest(plant))
-            } else {
-                plant
-            };
-            let mut c = Controller::new(Policy::new_checked(&t.blob).unwrap());
-            let r = run(
-                plant.as_ref(),
-                &mut c,
-                &LoopConfig {
-                    episodes: 100,
-                    seed: 77,
-                    ..LoopConfig::default()
-                },
-            )
-            .unwrap();
-            line += &format!(
-                " {noise} N: {:.2} |F| {:.2};",
-                r.success_rate, r.mean_abs_action[0]
-            );
-        }
+    let tests: usize = env("TESTS").unwrap_or(100);
+    let train_start: Option<f64> = env("START");
+    let noises = [10.0, 20.0];
+    let rows: Vec<(u64, Vec<(f64, f64)>, Option<usize>)> = (0..seeds)
+        .into_par_iter()
+        .map(|seed| {
+            let mut cfg = TrainConfig::new(Domain::Pendulum, algo, ctl);
+            if let Some(r) = env("RIDGE") {
+                cfg.lspi.ridge_per_sample = r;
+                cfg.fqi.ridge_per_sample = r;
+            }
+            let source = pendulum(10.0, train_start);
+            let set = cfg.action_set(&source).unwrap();
+            let data = samples::collect(&source, episodes, &set, seed);
+            let t = train(&data, &cfg, &indicatif::ProgressBar::hidden()).unwrap();
+            let results = noises
+                .iter()
+                .map(|&noise| {
+                    let mut c = Controller::new(Policy::new_checked(&t.blob).unwrap());
+                    let loop_cfg = LoopConfig {
+                        episodes: tests,
+                        seed: 77,
+                        ..LoopConfig::default()
+                    };
+                    let r = run(&pendulum(noise, None), &mut c, &loop_cfg).unwrap();
+                    (r.success_rate, r.mean_abs_action[0])
+                })
+                .collect();
+            (seed, results, t.report.lspi.as_ref().map(|l| l.iterations))
+        })
+        .collect();
+    for (seed, results, iters) in &rows {
+        let cols: Vec<String> = noises
+            .iter()
+            .zip(results)
+            .map(|(n, (s, f))| format!(" {n} N: {s:.2} |F| {f:.2};"))
+            .collect();
+        println!("seed {seed}:{} iters {iters:?}", cols.concat());
+    }
+    for (k, noise) in noises.iter().enumerate() {
+        let n = rows.len() as f64;
+        let success = rows.iter().map(|r| r.1[k].0).sum::<f64>() / n;
+        let force = rows.iter().map(|r| r.1[k].1).sum::<f64>() / n;
+        let good = rows.iter().filter(|r| r.1[k].0 >= 0.99).count();
         println!(
-            "{line} iters {:?}",
-            t.report.lspi.as_ref().map(|l| l.iterations)
+            "{noise} N: mean success {success:.3}, {good} of {} seeds >= 0.99, mean |F| {force:.2} N",
+            rows.len()
         );
     }
 }

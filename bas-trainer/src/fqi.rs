@@ -31,7 +31,7 @@ impl Default for FqiConfig {
         FqiConfig {
             iterations: 400,
             tolerance: 1e-6,
-            ridge_per_sample: 1e-6,
+            ridge_per_sample: crate::lspi::DEFAULT_RIDGE,
         }
     }
 }

@@ -16,6 +16,17 @@ use rayon::prelude::*;
 use crate::dataset::{LinearData, Template};
 use crate::error::{Result, TrainError};
 
+/// Default ridge per sample for LSPI and least-squares FQI: `1e-9`.
+///
+/// Big enough to keep a block that no sample visits from making the system singular,
+/// small enough to leave the solution alone: the paper's pendulum RBFs are broad and
+/// nearly collinear, so the LSTDQ solution lives partly in directions with tiny
+/// eigenvalues, and a ridge that looks negligible shrinks exactly those. Measured over
+/// 100 training sets of 1,000 pendulum episodes (BAS-LSPI, 8 bits, 100 test episodes
+/// each under [-20, 20] N noise): success 94.2% at `1e-6`, 98.3% at `1e-9`, 98.3% at 0,
+/// and no balancing at all from `1e-5` on.
+pub const DEFAULT_RIDGE: f64 = 1e-9;
+
 /// LSPI settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LspiConfig {
@@ -23,9 +34,7 @@ pub struct LspiConfig {
     pub max_iterations: usize,
     /// Stop when no weight moves by more than `tolerance * (1 + max |w|)`.
     pub tolerance: f64,
-    /// Ridge added to `A`'s diagonal. The default, `1e-6` per sample, is negligible
-    /// against `A`'s entries (order 0.1 per sample for the paper's RBFs) and keeps
-    /// blocks that no sample visits from making `A` singular.
+    /// Ridge added to `A`'s diagonal, per sample; the default is [`DEFAULT_RIDGE`].
     pub ridge_per_sample: f64,
 }
 
@@ -34,7 +43,7 @@ impl Default for LspiConfig {
         LspiConfig {
             max_iterations: 20,
             tolerance: 1e-6,
-            ridge_per_sample: 1e-6,
+            ridge_per_sample: DEFAULT_RIDGE,
         }
     }
 }

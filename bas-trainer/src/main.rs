@@ -121,6 +121,9 @@ struct TrainArgs {
     /// LSPI: most policy iterations.
     #[arg(long, default_value_t = 20, allow_negative_numbers = true)]
     max_iterations: usize,
+    /// LSPI and least-squares FQI: ridge added to the diagonal, per sample.
+    #[arg(long, default_value_t = bas_trainer::lspi::DEFAULT_RIDGE, allow_negative_numbers = true)]
+    ridge: f64,
     /// FQI: most iterations.
     #[arg(long, allow_negative_numbers = true)]
     fqi_iterations: Option<usize>,
@@ -247,6 +250,14 @@ fn train_config(a: &TrainArgs) -> Result<TrainConfig> {
         ));
     }
     cfg.lspi.max_iterations = a.max_iterations;
+    if !(a.ridge >= 0.0 && a.ridge.is_finite()) {
+        return Err(TrainError::Config(format!(
+            "--ridge {}: must be a finite number >= 0",
+            a.ridge
+        )));
+    }
+    cfg.lspi.ridge_per_sample = a.ridge;
+    cfg.fqi.ridge_per_sample = a.ridge;
     if let Some(n) = a.fqi_iterations {
         if n == 0 {
             return Err(TrainError::Config(

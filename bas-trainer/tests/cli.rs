@@ -254,6 +254,14 @@ fn bad_input_is_one_line() {
         "gamma",
     );
     fails(&as_refs(&t(&["--episodes", "5", "--noise", "-1"])), "noise");
+    fails(
+        &as_refs(&t(&["--episodes", "5", "--ridge", "-0.001"])),
+        "--ridge",
+    );
+    fails(
+        &as_refs(&t(&["--episodes", "5", "--ridge", "inf"])),
+        "--ridge",
+    );
     fails(&as_refs(&t(&[])), "--episodes N");
     fails(
         &as_refs(&t(&["--samples", "/nonexistent/s.csv"])),
