@@ -197,6 +197,38 @@ impl<'a> Rbf<'a> {
         if self.constant {
             f(1.0);
         }
+        // Off the microcontroller, arguments are evaluated in batches so that `exp` runs in
+        // SIMD lanes (same bits; see `values_rows`); on it, one at a time.
+        #[cfg(not(target_arch = "arm"))]
+        {
+            let mut args = [0f32; LANE_CAP];
+            let mut phis = [0f32; LANE_CAP];
+            let mut n = 0usize;
+            fn flush(kernel: MathKernel, args: &[f32], phis: &mut [f32], f: &mut impl FnMut(f32)) {
+                kernel.exp_slice(args, phis);
+                phis.iter().for_each(|&p| f(p));
+            }
+            self.for_each_arg(z, |a| {
+                if let Some(slot) = args.get_mut(n) {
+                    *slot = a;
+                    n += 1;
+                }
+                if n == LANE_CAP {
+                    flush(kernel, &args, &mut phis, &mut f);
+                    n = 0;
+                }
+            });
+            if let (Some(a), Some(p)) = (args.get(..n), phis.get_mut(..n)) {
+                flush(kernel, a, p, &mut f);
+            }
+        }
+        #[cfg(target_arch = "arm")]
+        self.for_each_arg(z, |a| f(kernel.exp(a)));
+    }
+
+    /// Calls `g` with the argument of `exp` of each radial function at `z`, in order.
+    #[inline(always)]
+    fn for_each_arg(&self, z: &[f32], mut g: impl FnMut(f32)) {
         let counts = self.counts();
         let Some((&last_count, outer)) = counts.split_last() else {
             return;
@@ -244,10 +276,10 @@ impl<'a> Rbf<'a> {
                     None => base,
                 };
                 let r = match self.kernel {
-                    RbfKernel::Distance => kernel.sqrt(r2),
+                    RbfKernel::Distance => crate::math::sqrt(r2),
                     RbfKernel::Gaussian => r2,
                 };
-                f(kernel.exp(r / neg_two_s2));
+                g(r / neg_two_s2);
             }
             // Odometer step over the leading inputs, the last of them fastest.
             let mut i = n_outer;
@@ -269,6 +301,10 @@ impl<'a> Rbf<'a> {
         }
     }
 }
+
+/// Most centres the host's lane-wise evaluation in [`Rbf::values_rows`] takes at once.
+#[cfg(not(target_arch = "arm"))]
+const LANE_CAP: usize = 64;
 
 /// Most rows (combinations of the levels of all inputs but the last) that a per-decision
 /// [`RbfRows`] cache holds.
@@ -351,8 +387,12 @@ impl Rbf<'_> {
         out: &mut [f32],
     ) -> bool {
         match kernel {
-            MathKernel::Exact => self.values_rows_with(rows, x, weights, out, exp_exact),
-            MathKernel::Fast => self.values_rows_with(rows, x, weights, out, exp_fast),
+            MathKernel::Exact => self.values_rows_with(rows, x, weights, out, exp_exact, |x, o| {
+                MathKernel::Exact.exp_slice(x, o)
+            }),
+            MathKernel::Fast => self.values_rows_with(rows, x, weights, out, exp_fast, |x, o| {
+                MathKernel::Fast.exp_slice(x, o)
+            }),
         }
     }
 
@@ -364,6 +404,7 @@ impl Rbf<'_> {
         weights: &[u8],
         out: &mut [f32],
         exp: impl Fn(f32) -> f32,
+        exp_slice: impl Fn(&[f32], &mut [f32]),
     ) -> bool {
         let features = self.centres() + usize::from(self.constant);
         let (w0, w1) = weights.split_at(features.saturating_mul(4).min(weights.len()));
@@ -396,12 +437,47 @@ impl Rbf<'_> {
             .sub(self.levels.len().saturating_sub(last_count), last_count);
         let neg_two_s2 = -(2.0 * self.sigma * self.sigma);
         let distance = self.kernel == RbfKernel::Distance;
-        for &base in rows.bases.get(..rows.rows).unwrap_or(&[]) {
-            for level in last.iter() {
-                let d = x - level;
-                let r2 = base + d * d;
-                let r = if distance { crate::math::sqrt(r2) } else { r2 };
-                add(exp(r / neg_two_s2));
+        let bases = rows.bases.get(..rows.rows).unwrap_or(&[]);
+        let arg = |base: f32, level: f32| {
+            let d = x - level;
+            let r2 = base + d * d;
+            let r = if distance { crate::math::sqrt(r2) } else { r2 };
+            r / neg_two_s2
+        };
+        // Off the microcontroller the radial functions go through arrays, so that the
+        // compiler evaluates several at once in SIMD lanes (the same IEEE-754 operations
+        // lane by lane, hence the same bits); on it, one fused loop keeps everything in
+        // registers and the stack small.
+        #[cfg(not(target_arch = "arm"))]
+        let done = {
+            let n = bases.len().saturating_mul(last_count);
+            let mut args = [0f32; LANE_CAP];
+            let mut phis = [0f32; LANE_CAP];
+            match (args.get_mut(..n), phis.get_mut(..n)) {
+                (Some(args), Some(phis)) => {
+                    let centres = bases
+                        .iter()
+                        .flat_map(|&base| last.iter().map(move |level| (base, level)));
+                    for (a, (base, level)) in args.iter_mut().zip(centres) {
+                        *a = arg(base, level);
+                    }
+                    exp_slice(args, phis);
+                    phis.iter().for_each(|&phi| add(phi));
+                    true
+                }
+                _ => false,
+            }
+        };
+        #[cfg(target_arch = "arm")]
+        let done = {
+            let _ = &exp_slice;
+            false
+        };
+        if !done {
+            for &base in bases {
+                for level in last.iter() {
+                    add(exp(arg(base, level)));
+                }
             }
         }
         if let Some(o) = out.first_mut() {

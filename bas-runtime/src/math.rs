@@ -48,6 +48,16 @@ impl MathKernel {
         }
     }
 
+    /// `e^x` of every element of `x` into `out` (the shorter length): the same bits as
+    /// [`exp`](Self::exp) element by element, in a form a compiler can vectorise.
+    #[inline]
+    pub fn exp_slice(self, x: &[f32], out: &mut [f32]) {
+        match self {
+            MathKernel::Exact => exp_exact_slice(x, out),
+            MathKernel::Fast => out.iter_mut().zip(x).for_each(|(o, &x)| *o = exp_fast(x)),
+        }
+    }
+
     /// Square root (correctly rounded with both kernels).
     #[inline]
     pub fn sqrt(self, x: f32) -> f32 {
@@ -162,6 +172,53 @@ pub fn exp_exact(x: f32) -> f32 {
     y * f32::from_bits(((k + 127) as u32) << 23)
 }
 
+/// [`exp_exact`] of every element of `x` into `out` (the shorter length), the same bits,
+/// written without branches so that a compiler can run several lanes at once (SSE on
+/// x86-64: about 3 times the throughput of the scalar loop).
+///
+/// Why the branches can go: libm's `k = 0` case (`|x| <= ln2 / 2`) is the general formula
+/// with `k = 0` (`x - 0 * ln2_hi` is `x`, `0 * ln2_lo` is `+0`, `y * 2^0` is `y`), so only
+/// the choice of `k` and the tiny-argument result `1 + x` are selects. Arguments outside
+/// the common range (`|x| >= 87.33`, NaN) are redone with [`exp_exact`] afterwards.
+pub fn exp_exact_slice(x: &[f32], out: &mut [f32]) {
+    let mut rare = false;
+    for (o, &x) in out.iter_mut().zip(x) {
+        let bits = x.to_bits();
+        let hx = bits & 0x7fff_ffff;
+        rare |= hx >= 0x42ae_ac50;
+        let neg = bits >> 31 != 0;
+        let half = if neg { -0.5 } else { 0.5 };
+        let one = if neg { -1 } else { 1 };
+        // Saturating in Rust, and in range wherever it is selected.
+        let k_big = (INV_LN2 * x + half) as i32;
+        let k = if hx > 0x3f85_1592 {
+            k_big
+        } else if hx > 0x3eb1_7218 {
+            one
+        } else {
+            0
+        };
+        let kf = k as f32;
+        let hi = x - kf * LN2_HI;
+        let lo = kf * LN2_LO;
+        let r = hi - lo;
+        let rr = r * r;
+        let c = r - rr * (P1 + rr * P2);
+        let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+        // k clamped so that the (unselected) scale of a rare lane stays a valid float.
+        let kc = k.clamp(-126, 126);
+        let y = y * f32::from_bits(((kc + 127) as u32) << 23);
+        *o = if hx > 0x3900_0000 { y } else { 1.0 + x };
+    }
+    if rare {
+        for (o, &x) in out.iter_mut().zip(x) {
+            if x.to_bits() & 0x7fff_ffff >= 0x42ae_ac50 {
+                *o = exp_exact(x);
+            }
+        }
+    }
+}
+
 /// `log2(e)` rounded to `f32`.
 const LOG2_E: f32 = core::f32::consts::LOG2_E;
 /// `1.5 * 2^23`: adding it to `|t| < 2^22` rounds `t` to an integer (ties to even) in the
@@ -252,6 +309,55 @@ mod test {
         for b in 0..=u32::MAX {
             check_exact(f32::from_bits(b));
         }
+    }
+
+    /// `exp_exact_slice` against `exp_exact` on the bit patterns from `first` in steps of
+    /// `step`, a few thousand at a time so that every lane position sees every case.
+    fn check_slice(step: u32) {
+        let mut xs = std::vec::Vec::with_capacity(4099);
+        let mut out = std::vec![0f32; 4099];
+        let mut b = 0u32;
+        loop {
+            xs.clear();
+            while xs.len() < 4099 {
+                xs.push(f32::from_bits(b));
+                match b.checked_add(step) {
+                    Some(n) => b = n,
+                    None => break,
+                }
+            }
+            exp_exact_slice(&xs, &mut out);
+            for (&x, &y) in xs.iter().zip(&out) {
+                let want = exp_exact(x);
+                assert!(
+                    y.to_bits() == want.to_bits() || (y.is_nan() && want.is_nan()),
+                    "exp_exact_slice({x:e} = {:#x}) = {y:e}, exp_exact {want:e}",
+                    x.to_bits()
+                );
+            }
+            if xs.len() < 4099 {
+                return;
+            }
+        }
+    }
+
+    #[test]
+    fn exp_exact_slice_is_exp_exact_on_a_sample() {
+        check_slice(997);
+        let edges = [
+            0.0f32, -0.0, 87.33, -87.33, 0.3466, -0.3466, 1.0397, -1.0397, 1e-5, -1e-5,
+        ];
+        let mut out = [0f32; 10];
+        exp_exact_slice(&edges, &mut out);
+        for (&x, &y) in edges.iter().zip(&out) {
+            assert_eq!(y.to_bits(), exp_exact(x).to_bits(), "{x}");
+        }
+    }
+
+    #[test]
+    #[ignore = "every f32: about a minute; run with --ignored after touching exp_exact_slice"]
+    fn exp_exact_slice_is_exp_exact() {
+        check_slice(1);
     }
 
     #[test]

@@ -75,7 +75,9 @@ fn main() {
     let tests: usize = env("TESTS").unwrap_or(100);
     let train_start: Option<f64> = env("START");
     let noises = [10.0, 20.0];
-    let rows: Vec<(u64, Vec<(f64, f64)>, Option<usize>)> = (0..seeds)
+    // (seed, (success, mean |F|) per noise level, LSPI iterations)
+    type Row = (u64, Vec<(f64, f64)>, Option<usize>);
+    let rows: Vec<Row> = (0..seeds)
         .into_par_iter()
         .map(|seed| {
             let mut cfg = TrainConfig::new(Domain::Pendulum, algo, ctl);
