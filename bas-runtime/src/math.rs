@@ -15,6 +15,12 @@
 //!   `exp` turned out *slower* than libm's on the M4F (86 instructions) and whose `sqrt`
 //!   was off by up to 6%; a policy trained with the old `fast` kernel must be retrained.
 //!
+//! Off the microcontroller the bases evaluate their radial functions in batches through
+//! [`MathKernel::exp_slice`]: [`exp_exact_slice`] is `exp_exact` written without branches
+//! (libm's cases become selects), which the compiler runs in SIMD lanes; it equals
+//! `exp_exact` on all 2^32 inputs (test `exp_exact_slice_is_exp_exact`, `--ignored`). On
+//! the microcontroller, which has no SIMD for `f32`, the scalar functions run one at a time.
+//!
 //! The square root: on `target_arch = "arm"` with the hard-float ABI (`eabihf`, so an FPU
 //! with `vsqrt.f32`) it is that one instruction, in a two-instruction `global_asm!` leaf
 //! function (the only `unsafe` in the crate, besides the call to it); elsewhere `libm::sqrtf`, which is correctly rounded too
