@@ -197,38 +197,6 @@ impl<'a> Rbf<'a> {
         if self.constant {
             f(1.0);
         }
-        // Off the microcontroller, arguments are evaluated in batches so that `exp` runs in
-        // SIMD lanes (same bits; see `values_rows`); on it, one at a time.
-        #[cfg(not(target_arch = "arm"))]
-        {
-            let mut args = [0f32; LANE_CAP];
-            let mut phis = [0f32; LANE_CAP];
-            let mut n = 0usize;
-            fn flush(kernel: MathKernel, args: &[f32], phis: &mut [f32], f: &mut impl FnMut(f32)) {
-                kernel.exp_slice(args, phis);
-                phis.iter().for_each(|&p| f(p));
-            }
-            self.for_each_arg(z, |a| {
-                if let Some(slot) = args.get_mut(n) {
-                    *slot = a;
-                    n += 1;
-                }
-                if n == LANE_CAP {
-                    flush(kernel, &args, &mut phis, &mut f);
-                    n = 0;
-                }
-            });
-            if let (Some(a), Some(p)) = (args.get(..n), phis.get_mut(..n)) {
-                flush(kernel, a, p, &mut f);
-            }
-        }
-        #[cfg(target_arch = "arm")]
-        self.for_each_arg(z, |a| f(kernel.exp(a)));
-    }
-
-    /// Calls `g` with the argument of `exp` of each radial function at `z`, in order.
-    #[inline(always)]
-    fn for_each_arg(&self, z: &[f32], mut g: impl FnMut(f32)) {
         let counts = self.counts();
         let Some((&last_count, outer)) = counts.split_last() else {
             return;
@@ -276,10 +244,10 @@ impl<'a> Rbf<'a> {
                     None => base,
                 };
                 let r = match self.kernel {
-                    RbfKernel::Distance => crate::math::sqrt(r2),
+                    RbfKernel::Distance => kernel.sqrt(r2),
                     RbfKernel::Gaussian => r2,
                 };
-                g(r / neg_two_s2);
+                f(kernel.exp(r / neg_two_s2));
             }
             // Odometer step over the leading inputs, the last of them fastest.
             let mut i = n_outer;

@@ -59,7 +59,8 @@ fn pendulum_bas_lspi_balances_with_little_force() {
     );
     // Under twice the training noise most episodes still balance, with more force. The
     // paper reports 99.64% over 100 controllers; ours vary by training seed (README,
-    // Results: 14 of 20 seeds reach 99%, the lowest 81%), so this asserts that floor.
+    // Results: mean 98.3% over 100 seeds, 70 of them at 99% or more), so this asserts a
+    // floor that every seed we measured clears. A too-large ridge fails it (1e-5: 0%).
     let r20 = evaluate(&trained, Domain::Pendulum, noise(20.0), 100, 6);
     assert!(r20.success_rate >= 0.8, "20 N: {}", r20.success_rate);
     assert!(r20.mean_abs_action[0] > r10.mean_abs_action[0]);
