@@ -2,6 +2,9 @@
 //! loop with the plant (a policy trained by `bas-trainer demo`, committed beside this
 //! file: 1,000 random episodes, LSPI, seed 1).
 //!
+//! Also the evaluation's cost against its length (`evaluation-scaling`: linear means a
+//! constant time per element).
+//!
 //! `cargo bench -p firmware-sim --bench closed_loop`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -61,6 +64,29 @@ fn benches(c: &mut Criterion) {
             r
         })
     });
+    g.finish();
+
+    // Evaluation cost against its length: 1 to 8 test episodes of 3,000 steps each (the
+    // policy balances in all of them, so every episode runs its whole horizon).
+    let mut g = c.benchmark_group("evaluation-scaling");
+    g.sample_size(10);
+    let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
+    for episodes in [1usize, 2, 4, 8] {
+        g.throughput(Throughput::Elements(3000 * episodes as u64));
+        g.bench_function(format!("{episodes}-episodes"), |b| {
+            let mut ctl = Controller::new(Policy::new_checked(BLOB).unwrap());
+            b.iter(|| {
+                let cfg = LoopConfig {
+                    episodes,
+                    seed: 3,
+                    ..LoopConfig::default()
+                };
+                let r = run(plant.as_ref(), &mut ctl, &cfg).unwrap();
+                assert_eq!(r.success_rate, 1.0, "the committed policy balances");
+                r
+            })
+        });
+    }
     g.finish();
 }
 
