@@ -118,7 +118,10 @@ impl Aggregate {
     }
 
     /// One plot series per series of `group`: `metric`'s mean and 95% band, times `scale`.
+    /// The band is clipped to the values the metric can take ([`metric_bounds`]): with
+    /// few repetitions a t-interval can reach past them, which a reader would take for data.
     pub fn ci_series(&self, group: &str, metric: &str, scale: f64) -> Vec<crate::plot::Series> {
+        let (lo, hi) = metric_bounds(metric);
         self.series(group)
             .iter()
             .map(|s| crate::plot::Series {
@@ -130,8 +133,8 @@ impl Aggregate {
                         (
                             x,
                             scale * st.mean,
-                            scale * (st.mean - st.ci95),
-                            scale * (st.mean + st.ci95),
+                            scale * (st.mean - st.ci95).max(lo),
+                            scale * (st.mean + st.ci95).min(hi),
                         )
                     })
                     .collect(),
@@ -192,6 +195,16 @@ pub fn aggregate(records: &[Record]) -> Aggregate {
     }
 }
 
+/// The range of values a recorded metric can take: rates in `[0, 1]`, magnitudes and
+/// step counts at least 0, anything else (returns) unbounded.
+pub fn metric_bounds(metric: &str) -> (f64, f64) {
+    match metric {
+        "success" => (0.0, 1.0),
+        "abs_action" | "steps" | "steps_to_goal" | "bits" => (0.0, f64::INFINITY),
+        _ => (f64::NEG_INFINITY, f64::INFINITY),
+    }
+}
+
 /// Writes `group,series,x,metric,n,mean,sd,ci95,min,max`.
 pub fn write_curves_csv(agg: &Aggregate, path: &Path) -> Result<()> {
     crate::atomic::write_with(path, |w| {
@@ -231,5 +244,34 @@ mod test {
         assert!((s.ci95 - 3.182 * 1.2909944 / 2.0).abs() < 1e-6);
         assert!(Stat::of(&[]).is_none());
         assert_eq!(Stat::of(&[5.0]).unwrap().ci95, 0.0);
+    }
+
+    #[test]
+    fn bands_stay_inside_what_a_metric_can_take() {
+        // Two repetitions: a t-interval of 12.7 sd, far past 0 and 1.
+        let point = |metric: &str, values: &[f64]| Point {
+            group: "g".into(),
+            series: "s".into(),
+            x: 1.0,
+            reps: values.len(),
+            metrics: [(metric.to_string(), Stat::of(values).unwrap())].into(),
+        };
+        let agg = Aggregate {
+            points: vec![point("success", &[0.0, 1.0])],
+        };
+        let (_, mean, l, h) = agg.ci_series("g", "success", 1.0)[0].points[0];
+        assert_eq!((mean, l, h), (0.5, 0.0, 1.0));
+        let agg = Aggregate {
+            points: vec![point("steps_to_goal", &[5.0, 105.0])],
+        };
+        let (_, mean, l, h) = agg.ci_series("g", "steps_to_goal", 1.0)[0].points[0];
+        assert_eq!((mean, l), (55.0, 0.0));
+        assert!(h > 105.0, "the upper end is not clipped: {h}");
+        // Returns are not bounded: the band is the plain interval.
+        let agg = Aggregate {
+            points: vec![point("return", &[-10.0, 10.0])],
+        };
+        let (_, _, l, h) = agg.ci_series("g", "return", 1.0)[0].points[0];
+        assert!(l < -100.0 && h > 100.0);
     }
 }
