@@ -16,6 +16,7 @@
 
 use std::path::Path;
 
+use firmware_sim::closed_loop::Report;
 use firmware_sim::plants::{build, Domain, PlantConfig};
 use serde::{Deserialize, Serialize};
 
@@ -24,7 +25,7 @@ use super::{derive_seed, evaluate_full, pm, Common, Headline, Job, Record};
 use crate::error::Result;
 use crate::fqi::FqiConfig;
 use crate::plot::{self, HistPanel, LineChart};
-use crate::{train_random, Algo, TrainConfig};
+use crate::{train_random, Algo, TrainConfig, Trained};
 
 /// Settings of the pendulum experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -151,6 +152,16 @@ impl Protocol {
         Ok(cfg)
     }
 
+    /// The protocol's test of `trained`: its test episodes on the pendulum under `noise` N.
+    fn test(&self, trained: &Trained, noise: f64, seed: u64) -> Result<Report> {
+        let config = PlantConfig {
+            noise: Some(noise),
+            period: None,
+        };
+        let plant = build(Domain::Pendulum, &config)?;
+        evaluate_full(trained, plant.as_ref(), self.common.test_episodes, seed)
+    }
+
     /// Runs one job.
     pub fn run_job(&self, job: &Job) -> Result<Vec<Record>> {
         let seed = self.common.seed;
@@ -163,19 +174,7 @@ impl Protocol {
             let cfg = self.config(series)?;
             let trained = train_random(&cfg, self.train_episodes, train_seed, &hidden)?;
             for &noise in &self.noise_levels {
-                let plant = build(
-                    Domain::Pendulum,
-                    &PlantConfig {
-                        noise: Some(noise),
-                        period: None,
-                    },
-                )?;
-                let r = evaluate_full(
-                    &trained,
-                    plant.as_ref(),
-                    self.common.test_episodes,
-                    test_seed,
-                )?;
+                let r = self.test(&trained, noise, test_seed)?;
                 let mut rec = Record::new(job, "robustness", series, noise).with_report(&r);
                 if noise == 10.0 || noise == 20.0 {
                     rec.hist = Some(r.histogram[0].counts.clone());
@@ -188,19 +187,7 @@ impl Protocol {
             let episodes = self.curve_episodes[i % self.curve_episodes.len()];
             let cfg = self.config(ctl)?;
             let trained = train_random(&cfg, episodes, train_seed, &hidden)?;
-            let plant = build(
-                Domain::Pendulum,
-                &PlantConfig {
-                    noise: Some(self.train_noise),
-                    period: None,
-                },
-            )?;
-            let r = evaluate_full(
-                &trained,
-                plant.as_ref(),
-                self.common.test_episodes,
-                test_seed,
-            )?;
+            let r = self.test(&trained, self.train_noise, test_seed)?;
             out.push(
                 Record::new(job, "learning", ctl, episodes as f64)
                     .with_report(&r)
