@@ -270,75 +270,138 @@ impl<'a> Rbf<'a> {
     }
 }
 
-/// Most centres the host's lane-wise evaluation in [`Rbf::values_rows`] takes at once.
-#[cfg(not(target_arch = "arm"))]
-const LANE_CAP: usize = 64;
-
 /// Most rows (combinations of the levels of all inputs but the last) that a per-decision
 /// [`RbfRows`] cache holds.
 pub(crate) const ROW_CAP: usize = 32;
-
-/// The leading inputs' share of every centre's squared distance, computed once per
-/// decision.
+/// Most levels of the last input that a per-decision [`RbfRows`] cache holds.
+pub(crate) const LAST_CAP: usize = 16;
+/// Centres evaluated per pass over flat arrays in [`Rbf::values_rows`]; a grid of at
+/// most this many centres is laid out flat once per decision.
+pub(crate) const PASS_CAP: usize = 32;
+/// The state's share of every centre, computed once per decision.
 ///
 /// During one decision with one action variable only the last basis input (the action)
 /// changes from query to query; the state inputs come first. A centre's squared distance
 /// is summed in input order, `r2 = ((0 + d0^2) + d1^2) + ... + d_last^2`, so the sum over
-/// the leading inputs is the same for every query, and `r2 = rows[row] + d_last^2` has the
-/// bits of the full sum. [`Rbf::values_rows`] then costs, per centre, one squared
-/// difference, the radial function and the weights.
+/// the leading inputs (one per *row* of the grid) is the same for every query, and
+/// `r2 = base + (x - level)^2` has the bits of the full sum.
+///
+/// A query then runs over flat arrays of `(base, level)` per centre in feature order,
+/// [`PASS_CAP`] centres a pass: one squared difference, the radial function and the
+/// weights per centre, nothing else. A grid of at most [`PASS_CAP`] centres (the paper's
+/// pendulum has 27) is laid out flat here, once per decision; a bigger one is laid out
+/// pass by pass from the rows.
 #[derive(Clone, Debug)]
 pub(crate) struct RbfRows {
-    bases: [f32; ROW_CAP],
-    rows: usize,
+    rows: [f32; ROW_CAP],
+    n_rows: usize,
+    last: [f32; LAST_CAP],
+    n_last: usize,
+    base: [f32; PASS_CAP],
+    level: [f32; PASS_CAP],
+    /// Whether `base` and `level` hold the whole grid.
+    flat: bool,
 }
 
 impl RbfRows {
     /// An empty cache, to be filled by [`Rbf::rows`].
     pub(crate) const fn new() -> Self {
         RbfRows {
-            bases: [0.0; ROW_CAP],
-            rows: 0,
+            rows: [0.0; ROW_CAP],
+            n_rows: 0,
+            last: [0.0; LAST_CAP],
+            n_last: 0,
+            base: [0.0; PASS_CAP],
+            level: [0.0; PASS_CAP],
+            flat: false,
         }
+    }
+
+    /// Rows per pass: as many whole rows as [`PASS_CAP`] centres hold.
+    fn rows_per_pass(&self) -> usize {
+        (PASS_CAP / self.n_last.max(1)).max(1)
+    }
+
+    /// Lays out the centres of the rows from `row` on (one pass's worth) flat, as
+    /// `(base, level)` in feature order; returns how many centres.
+    #[inline(never)]
+    fn stage(&mut self, row: usize) -> usize {
+        let end = self.n_rows.min(row.saturating_add(self.rows_per_pass()));
+        let rows = self.rows.get(row..end).unwrap_or(&[]);
+        let last = self.last.get(..self.n_last).unwrap_or(&[]);
+        let Some(n) = rows
+            .len()
+            .checked_mul(last.len())
+            .filter(|&n| n <= PASS_CAP)
+        else {
+            return 0;
+        };
+        let bases = self.base.chunks_exact_mut(last.len().max(1));
+        let levels = self.level.chunks_exact_mut(last.len().max(1));
+        for ((b, l), &r) in bases.zip(levels).zip(rows) {
+            b.iter_mut().for_each(|b| *b = r);
+            l.iter_mut().zip(last).for_each(|(o, &v)| *o = v);
+        }
+        n
     }
 }
 
 impl Rbf<'_> {
     /// Fills `cache` for leading inputs `lead` (all inputs but the last); `false` (and
-    /// `cache` unusable) if the grid has more than [`ROW_CAP`] rows.
+    /// `cache` unusable) if the grid has more than [`ROW_CAP`] rows or more than
+    /// [`LAST_CAP`] levels of the last input.
     pub(crate) fn rows(&self, lead: &[f32], cache: &mut RbfRows) -> bool {
-        cache.rows = 0;
-        let Some((_, outer)) = self.counts().split_last() else {
+        cache.n_rows = 0;
+        cache.n_last = 0;
+        cache.flat = false;
+        let Some((&last_count, outer)) = self.counts().split_last() else {
             return false;
         };
         let Some(lead) = lead.get(..outer.len()) else {
             return false;
         };
-        let rows = outer
+        let n_last = usize::from(last_count);
+        let n_rows = outer
             .iter()
-            .try_fold(1usize, |p, &c| p.checked_mul(c as usize));
-        let Some(rows) = rows.filter(|&r| r <= ROW_CAP) else {
+            .try_fold(1usize, |p, &c| p.checked_mul(usize::from(c)));
+        let Some(n_rows) = n_rows.filter(|&r| r <= ROW_CAP) else {
             return false;
         };
-        let mut idx = [0u8; MAX_INPUTS];
-        for b in cache.bases.iter_mut().take(rows) {
-            let mut r2 = 0.0f32;
-            let mut s = 0usize;
-            for ((&x, &c), &i) in lead.iter().zip(outer).zip(&idx) {
-                let d = x - self.levels.get(s + i as usize);
-                r2 += d * d;
-                s += c as usize;
-            }
-            *b = r2;
-            for (i, &c) in idx.iter_mut().zip(outer).rev() {
-                *i += 1;
-                if *i < c {
-                    break;
-                }
-                *i = 0;
-            }
+        if n_last > LAST_CAP {
+            return false;
         }
-        cache.rows = rows;
+        // The rows in odometer order (last leading input fastest), each summed from 0.0
+        // in input order: built input by input, every row so far expanding in place
+        // (from the back) into one row per level of the next input.
+        if let Some(r) = cache.rows.first_mut() {
+            *r = 0.0;
+        }
+        let mut n = 1usize;
+        let mut from = 0usize;
+        for (&x, &c) in lead.iter().zip(outer) {
+            let c = usize::from(c);
+            let input = self.levels.sub(from, c);
+            from += c;
+            for i in (0..n).rev() {
+                let r = cache.rows.get(i).copied().unwrap_or(0.0);
+                let Some(out) = cache.rows.get_mut(i * c..i * c + c) else {
+                    return false;
+                };
+                for (j, o) in out.iter_mut().enumerate().rev() {
+                    let d = x - input.get(j);
+                    *o = r + d * d;
+                }
+            }
+            n *= c;
+        }
+        let last = self.levels.sub(from, n_last);
+        for (o, v) in cache.last.iter_mut().zip(last.iter()) {
+            *o = v;
+        }
+        cache.n_rows = n_rows;
+        cache.n_last = n_last;
+        cache.flat = false;
+        cache.flat = n_rows.saturating_mul(n_last) <= PASS_CAP && cache.stage(0) > 0;
         true
     }
 
@@ -348,7 +411,7 @@ impl Rbf<'_> {
     #[inline(never)]
     pub(crate) fn values_rows(
         &self,
-        rows: &RbfRows,
+        rows: &mut RbfRows,
         x: f32,
         kernel: MathKernel,
         weights: &[u8],
@@ -367,94 +430,113 @@ impl Rbf<'_> {
     #[inline(always)]
     fn values_rows_with(
         &self,
-        rows: &RbfRows,
+        rows: &mut RbfRows,
         x: f32,
         weights: &[u8],
         out: &mut [f32],
         exp: impl Fn(f32) -> f32,
         exp_slice: impl Fn(&[f32], &mut [f32]),
     ) -> bool {
-        let features = self.centres() + usize::from(self.constant);
+        let n = rows.n_rows.saturating_mul(rows.n_last);
+        let features = n + usize::from(self.constant);
         let (w0, w1) = weights.split_at(features.saturating_mul(4).min(weights.len()));
         let two = match out.len() {
             1 => false,
             2 => true,
             _ => return false,
         };
-        let mut w0 = w0.chunks_exact(4);
-        let mut w1 = w1.chunks_exact(4);
-        let (mut acc0, mut acc1) = (0.0f32, 0.0f32);
+        let w1 = if two { w1 } else { &[] };
         // LinearValues's arithmetic: each block's sum from 0.0, in feature order.
-        let mut add = |phi: f32| {
-            if let Some(&[a, b, c, d]) = w0.next() {
-                acc0 += f32::from_le_bytes([a, b, c, d]) * phi;
-            }
-            if two {
-                if let Some(&[a, b, c, d]) = w1.next() {
-                    acc1 += f32::from_le_bytes([a, b, c, d]) * phi;
-                }
-            }
+        let mut acc = [0.0f32; 2];
+        let (mut w0, mut w1) = if self.constant {
+            let (c0, w0) = w0.split_at_checked(4).unwrap_or((&[], &[]));
+            let (c1, w1) = w1.split_at_checked(4).unwrap_or((&[], &[]));
+            acc = [acc[0] + le_f32(c0), acc[1] + le_f32(c1)];
+            (w0, w1)
+        } else {
+            (w0, w1)
         };
-        if self.constant {
-            add(1.0);
-        }
-        let counts = self.counts();
-        let last_count = counts.last().copied().unwrap_or(0) as usize;
-        let last = self
-            .levels
-            .sub(self.levels.len().saturating_sub(last_count), last_count);
         let neg_two_s2 = -(2.0 * self.sigma * self.sigma);
         let distance = self.kernel == RbfKernel::Distance;
-        let bases = rows.bases.get(..rows.rows).unwrap_or(&[]);
         let arg = |base: f32, level: f32| {
             let d = x - level;
             let r2 = base + d * d;
             let r = if distance { crate::math::sqrt(r2) } else { r2 };
             r / neg_two_s2
         };
-        // Off the microcontroller the radial functions go through arrays, so that the
+        // Pass after pass over the flat arrays (one pass when the grid is laid out flat).
+        // Off the microcontroller the radial functions go through an array, so that the
         // compiler evaluates several at once in SIMD lanes (the same IEEE-754 operations
         // lane by lane, hence the same bits); on it, one fused loop keeps everything in
         // registers and the stack small.
-        #[cfg(not(target_arch = "arm"))]
-        let done = {
-            let n = bases.len().saturating_mul(last_count);
-            let mut args = [0f32; LANE_CAP];
-            let mut phis = [0f32; LANE_CAP];
-            match (args.get_mut(..n), phis.get_mut(..n)) {
-                (Some(args), Some(phis)) => {
-                    let centres = bases
-                        .iter()
-                        .flat_map(|&base| last.iter().map(move |level| (base, level)));
-                    for (a, (base, level)) in args.iter_mut().zip(centres) {
-                        *a = arg(base, level);
+        let (step, passes) = if rows.flat {
+            (rows.n_rows, 1)
+        } else {
+            let per = rows.rows_per_pass();
+            (per, rows.n_rows.div_ceil(per))
+        };
+        for k in 0..passes {
+            let m = if rows.flat { n } else { rows.stage(k * step) };
+            let (Some(base), Some(level)) = (rows.base.get(..m), rows.level.get(..m)) else {
+                return false;
+            };
+            let (p0, r0) = w0.split_at(m.saturating_mul(4).min(w0.len()));
+            let (p1, r1) = w1.split_at(m.saturating_mul(4).min(w1.len()));
+            (w0, w1) = (r0, r1);
+            let centres = base.iter().zip(level);
+            #[cfg(not(target_arch = "arm"))]
+            {
+                let _ = &exp;
+                let mut args = [0f32; PASS_CAP];
+                let mut phis = [0f32; PASS_CAP];
+                if let (Some(args), Some(phis)) = (args.get_mut(..m), phis.get_mut(..m)) {
+                    for (a, (&b, &l)) in args.iter_mut().zip(centres) {
+                        *a = arg(b, l);
                     }
                     exp_slice(args, phis);
-                    phis.iter().for_each(|&phi| add(phi));
-                    true
+                    for (&p, c) in phis.iter().zip(p0.chunks_exact(4)) {
+                        acc[0] += le_f32(c) * p;
+                    }
+                    for (&p, c) in phis.iter().zip(p1.chunks_exact(4)) {
+                        acc[1] += le_f32(c) * p;
+                    }
                 }
-                _ => false,
             }
-        };
-        #[cfg(target_arch = "arm")]
-        let done = {
-            let _ = &exp_slice;
-            false
-        };
-        if !done {
-            for &base in bases {
-                for level in last.iter() {
-                    add(exp(arg(base, level)));
+            #[cfg(target_arch = "arm")]
+            {
+                let _ = &exp_slice;
+                let [mut a0, mut a1] = acc;
+                if two {
+                    let weights = p0.chunks_exact(4).zip(p1.chunks_exact(4));
+                    for ((&b, &l), (c0, c1)) in centres.zip(weights) {
+                        let p = exp(arg(b, l));
+                        a0 += le_f32(c0) * p;
+                        a1 += le_f32(c1) * p;
+                    }
+                } else {
+                    for ((&b, &l), c0) in centres.zip(p0.chunks_exact(4)) {
+                        a0 += le_f32(c0) * exp(arg(b, l));
+                    }
                 }
+                acc = [a0, a1];
             }
         }
         if let Some(o) = out.first_mut() {
-            *o = acc0;
+            *o = acc[0];
         }
         if let Some(o) = out.get_mut(1) {
-            *o = acc1;
+            *o = acc[1];
         }
         true
+    }
+}
+
+/// The `f32` in a 4-byte chunk (0 for any other length, which `chunks_exact(4)` never gives).
+#[inline(always)]
+fn le_f32(c: &[u8]) -> f32 {
+    match *c {
+        [a, b, c, d] => f32::from_le_bytes([a, b, c, d]),
+        _ => 0.0,
     }
 }
 
@@ -1035,7 +1117,8 @@ mod test {
 
     #[test]
     fn values_equal_linear_values() {
-        let mut cached_checked = 0;
+        // (flat, pass by pass) cached evaluations checked
+        let mut cached_checked = [0, 0];
         for spec in specs() {
             let blob = spec.to_blob().unwrap();
             let p = Policy::new_checked(&blob).unwrap();
@@ -1060,12 +1143,15 @@ mod test {
                     let mut cached = std::vec![0f32; p.blocks()];
                     let x = z[p.inputs() - 1];
                     let w = p.weights();
-                    assert!(r.values_rows(&rows, x, p.kernel(), w.as_bytes(), &mut cached));
+                    assert!(r.values_rows(&mut rows, x, p.kernel(), w.as_bytes(), &mut cached));
                     assert_eq!(bits(&cached), bits(&slow), "{z:?}");
-                    cached_checked += 1;
+                    cached_checked[usize::from(!rows.flat)] += 1;
                 }
             }
         }
-        assert!(cached_checked > 100);
+        assert!(
+            cached_checked[0] > 100 && cached_checked[1] > 50,
+            "{cached_checked:?}"
+        );
     }
 }

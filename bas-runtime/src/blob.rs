@@ -303,7 +303,7 @@ impl<'a> Policy<'a> {
     #[inline]
     pub(crate) fn greedy_rows(
         &self,
-        rows: Option<&crate::basis::RbfRows>,
+        rows: Option<&mut crate::basis::RbfRows>,
         z: &[f32],
         allowed: impl Fn(usize) -> bool,
     ) -> (usize, f32) {

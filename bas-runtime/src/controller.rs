@@ -186,6 +186,9 @@ pub struct Controller<'a> {
     query_cost: u32,
     decide_cost: u32,
     aam: AamState,
+    /// Scratch of the RBF fast path, filled per decision: in the controller rather than
+    /// on the stack, so that `decide`'s peak stack does not pay for it.
+    rows: RbfRows,
 }
 
 impl<'a> Controller<'a> {
@@ -210,6 +213,7 @@ impl<'a> Controller<'a> {
             query_cost,
             decide_cost,
             aam: AamState::reset(initial),
+            rows: RbfRows::new(),
         }
     }
 
@@ -320,19 +324,20 @@ impl<'a> Controller<'a> {
     // Not inlined: each controller's locals take stack only while it runs.
     #[inline(never)]
     fn bas<C: CycleCounter + ?Sized>(
-        &self,
+        &mut self,
         z: &mut [f32; MAX_INPUTS],
         clock: &mut Clock,
         counter: &mut C,
     ) -> Decision {
-        let p = &self.policy;
+        let Controller {
+            policy: p, rows, ..
+        } = self;
+        let mut rows = p.rbf_rows(z, rows).then_some(rows);
         let sd = p.state_dim();
         let mut search = Search::new(p.actions());
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
         let mut truncated = false;
-        let mut cache = RbfRows::new();
-        let rows = p.rbf_rows(z, &mut cache).then_some(&cache);
         while !search.done() {
             if !clock.query(counter) {
                 truncated = true;
@@ -340,7 +345,7 @@ impl<'a> Controller<'a> {
             }
             search.values(&mut a);
             p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
-            let (choice, _) = p.greedy_rows(rows, z, |c| search.allowed(c));
+            let (choice, _) = p.greedy_rows(rows.as_deref_mut(), z, |c| search.allowed(c));
             search.apply(choice);
             queries += 1;
             clock.done(counter);
@@ -387,13 +392,16 @@ impl<'a> Controller<'a> {
     #[inline(never)]
     #[cfg(feature = "exhaustive")]
     fn exhaustive<C: CycleCounter + ?Sized>(
-        &self,
+        &mut self,
         per_dim: u16,
         z: &mut [f32; MAX_INPUTS],
         clock: &mut Clock,
         counter: &mut C,
     ) -> Decision {
-        let p = &self.policy;
+        let Controller {
+            policy: p, rows, ..
+        } = self;
+        let mut rows = p.rbf_rows(z, rows).then_some(rows);
         let sd = p.state_dim();
         let spaces = p.actions();
         let total = ControllerKind::candidates(per_dim, spaces.len());
@@ -402,8 +410,6 @@ impl<'a> Controller<'a> {
         let mut best: Option<([f32; MAX_ACTIONS], f32)> = None;
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
-        let mut cache = RbfRows::new();
-        let rows = p.rbf_rows(z, &mut cache).then_some(&cache);
         for idx in 0..total {
             if !clock.query(counter) {
                 break;
@@ -415,7 +421,7 @@ impl<'a> Controller<'a> {
                 *v = s.value_of(k, pd - 1);
             }
             p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
-            let (_, v) = p.greedy_rows(rows, z, |_| true);
+            let (_, v) = p.greedy_rows(rows.as_deref_mut(), z, |_| true);
             if best.is_none_or(|(_, b)| v > b) {
                 best = Some((a, v));
             }
@@ -423,7 +429,7 @@ impl<'a> Controller<'a> {
             clock.done(counter);
         }
         match best {
-            None => self.nothing(),
+            None => nothing(p),
             Some((a, _)) => Decision {
                 action: action_of(&a, spaces.len()),
                 bits: if queries == total {
@@ -498,12 +504,17 @@ impl<'a> Controller<'a> {
     }
 
     fn nothing(&self) -> Decision {
-        Decision {
-            action: self.policy.safe_action(),
-            bits: 0,
-            queries: 0,
-            truncated: true,
-        }
+        nothing(&self.policy)
+    }
+}
+
+/// No decision: the policy's safe action, nothing resolved.
+fn nothing(p: &Policy<'_>) -> Decision {
+    Decision {
+        action: p.safe_action(),
+        bits: 0,
+        queries: 0,
+        truncated: true,
     }
 }
 
