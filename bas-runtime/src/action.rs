@@ -147,6 +147,20 @@ impl<'a> ActionSpace<'a> {
         }
     }
 
+    /// `v` limited to `[lo, hi]`, NaN to `lo`. Two comparisons: `f32::max`/`min` are
+    /// calls to `fmaxf`/`fminf` on the Cortex-M4F (twice per query), and leave the sign
+    /// of a zero result unspecified, where this is the same on every target.
+    #[inline(always)]
+    fn clamp(&self, v: f32) -> f32 {
+        if !(v > self.lo) {
+            self.lo
+        } else if !(v < self.hi) {
+            self.hi
+        } else {
+            v
+        }
+    }
+
     /// The action at a search point (in half grid steps from `lo`), always in `[lo, hi]`.
     // Not inlined: it runs once per query and variable, and inlining it (with the skews)
     // into every controller, unrolled over MAX_ACTIONS, cost kilobytes of flash and
@@ -178,7 +192,7 @@ impl<'a> ActionSpace<'a> {
             Skew::Linear => self.lo + ((self.hi - self.lo) * num as f32) / den as f32,
             _ => self.value_at_fraction(num as f32 / den as f32),
         };
-        v.max(self.lo).min(self.hi)
+        self.clamp(v)
     }
 
     /// The action at grid position `u` in `[0, 1]` (0 is `lo`, 1 is `hi`), through the
@@ -221,7 +235,7 @@ impl<'a> ActionSpace<'a> {
                 a + f * (b - a)
             }
         };
-        v.max(self.lo).min(self.hi)
+        self.clamp(v)
     }
 
     /// Grid action `k` of `0..2^N` (`0` is `lo`, `2^N - 1` is `hi`).

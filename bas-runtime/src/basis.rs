@@ -336,20 +336,31 @@ impl RbfRows {
         else {
             return 0;
         };
-        let bases = self.base.chunks_exact_mut(last.len().max(1));
-        let levels = self.level.chunks_exact_mut(last.len().max(1));
-        for ((b, l), &r) in bases.zip(levels).zip(rows) {
-            b.iter_mut().for_each(|b| *b = r);
-            l.iter_mut().zip(last).for_each(|(o, &v)| *o = v);
+        let mut slots = self.base.iter_mut().zip(self.level.iter_mut());
+        for &r in rows {
+            for (&v, (b, l)) in last.iter().zip(slots.by_ref()) {
+                (*b, *l) = (r, v);
+            }
         }
         n
     }
 }
 
 impl Rbf<'_> {
+    /// Whether the grid fits a per-decision [`RbfRows`] cache: at most [`ROW_CAP`] rows
+    /// and [`LAST_CAP`] levels of the last input.
+    pub(crate) fn cacheable(&self) -> bool {
+        let Some((&last, outer)) = self.counts().split_last() else {
+            return false;
+        };
+        let rows = outer
+            .iter()
+            .try_fold(1usize, |p, &c| p.checked_mul(usize::from(c)));
+        rows.is_some_and(|r| r <= ROW_CAP) && usize::from(last) <= LAST_CAP
+    }
+
     /// Fills `cache` for leading inputs `lead` (all inputs but the last); `false` (and
-    /// `cache` unusable) if the grid has more than [`ROW_CAP`] rows or more than
-    /// [`LAST_CAP`] levels of the last input.
+    /// `cache` unusable) unless the grid is [`cacheable`](Self::cacheable).
     pub(crate) fn rows(&self, lead: &[f32], cache: &mut RbfRows) -> bool {
         cache.n_rows = 0;
         cache.n_last = 0;

@@ -291,9 +291,27 @@ impl<'a> Policy<'a> {
     #[inline(never)]
     pub(crate) fn rbf_rows(&self, z: &[f32], cache: &mut crate::basis::RbfRows) -> bool {
         match &self.body.basis {
-            Basis::Rbf(r) if self.blocks <= 2 && self.inputs <= self.state_dim() + 1 => z
+            Basis::Rbf(r) if self.rbf_cached() => z
                 .get(..self.inputs.wrapping_sub(1))
                 .is_some_and(|lead| r.rows(lead, cache)),
+            _ => false,
+        }
+    }
+
+    /// Whether this policy's decisions go through the per-decision RBF cache
+    /// ([`rbf_rows`](Self::rbf_rows)): an RBF grid small enough for it, at most two
+    /// blocks, only the last input (one action variable) varying between the queries of
+    /// a decision, and a controller that queries through it (BAS, exhaustive). The cost
+    /// model charges such a query for one input per centre instead of all of them.
+    pub(crate) fn rbf_cached(&self) -> bool {
+        let searched = matches!(
+            self.body.controller,
+            ControllerKind::Bas | ControllerKind::Exhaustive { .. }
+        );
+        match &self.body.basis {
+            Basis::Rbf(r) => {
+                searched && self.blocks <= 2 && self.inputs <= self.state_dim() + 1 && r.cacheable()
+            }
             _ => false,
         }
     }

@@ -70,7 +70,9 @@ pub struct CostModel {
     pub per_input: u32,
     /// Fixed cost of one query (building the point, the argmax).
     pub query: u32,
-    /// One input's share of one RBF centre's distance.
+    /// One input's share of one RBF centre's distance, per input a query computes: every
+    /// input on the general path, none through the per-decision cache when the grid is
+    /// laid out flat, one when it is staged pass by pass.
     pub per_centre_input: u32,
     /// One `exp` with the exact kernel.
     pub exp_exact: u32,
@@ -97,36 +99,36 @@ impl CostModel {
     /// in **executed instructions** (not cycles: multiply by a board's measured cycles
     /// per instruction, expected 1.3 to 2, before treating them as cycles).
     ///
-    /// Origin: exact instruction counts of every decision of the 20 blobs of
+    /// Origin: exact instruction counts of every decision of the blobs of
     /// `firmware/blobs` under QEMU 7.2 (`mps2-an386`, plugin `tools/qemu/insn_count.c`,
-    /// `tools/qemu/bench.sh`), after the optimisations of this version (per-decision RBF
-    /// cache, chunked dot product, `vsqrt.f32`, inlined `expf`, new `fast` kernel). Fitted
-    /// by `tools/qemu/costfit/costfit.py`: non-negative weighted least squares on each blob's
-    /// *slowest* decision (relative error, the `pendulum-bas*` blobs weighted 3x), with
-    /// the weight of any under-predicted blob raised until none is, then scaled so that
-    /// every `budget_for(full)` is at least the slowest decision measured. Result: the
-    /// pendulum BAS blobs are predicted 4% to 9% above their measured mean, every blob
-    /// at or above its maximum (up to 31% above for the 3-action discrete and the
-    /// polynomial policies, whose shapes the model's terms fit least). Only the
-    /// combinations the blobs vary are determined: the fixed per-decision part
-    /// (`decide`, `per_input`: the state checks, normalisation and the RBF row cache) and
-    /// the fixed per-query part (`query`, `per_action`, `per_block`; every BAS blob has one
-    /// action and two blocks) are each split arbitrarily among their terms. Refit after
-    /// any change to the decision path (BENCHMARKS.md, "Cost model").
+    /// `tools/qemu/bench.sh`), after the flat per-decision RBF cache of this version.
+    /// Fitted by `tools/qemu/costfit/costfit.py`: non-negative weighted least squares on
+    /// each blob's *slowest* decision (relative error, the `pendulum-bas*` blobs weighted
+    /// 3x), with the weight of any under-predicted blob raised until none is, then scaled
+    /// so that every `budget_for(full)` is at least the slowest decision measured. Result:
+    /// the pendulum BAS blobs are predicted 3% to 6% above their measured mean, every blob
+    /// at or above its maximum (up to 21% above for the 3-action discrete policy, whose
+    /// shape the model's terms fit least). Only the combinations the blobs vary are
+    /// determined: the fixed per-decision part (`decide`, `per_input`: the state checks,
+    /// normalisation and the RBF cache) and the fixed per-query part (`query`,
+    /// `per_action`, `per_block`; every BAS blob has one action and two blocks) are each
+    /// split arbitrarily among their terms, and `exp_*` carries each centre's share of
+    /// the loop besides the radial function. Refit after any change to the decision path
+    /// (BENCHMARKS.md, "Cost model").
     pub const CORTEX_M4F: CostModel = CostModel {
-        decide: 1448,
-        per_input: 202,
-        query: 1,
-        per_centre_input: 5,
-        exp_exact: 53,
-        exp_fast: 27,
-        sqrt_exact: 4,
-        sqrt_fast: 4,
-        per_term_factor: 31,
-        per_weight: 3,
-        per_tree_node: 20,
+        decide: 738,
+        per_input: 333,
+        query: 0,
+        per_centre_input: 19,
+        exp_exact: 48,
+        exp_fast: 28,
+        sqrt_exact: 1,
+        sqrt_fast: 3,
+        per_term_factor: 17,
+        per_weight: 4,
+        per_tree_node: 19,
         per_block: 0,
-        per_action: 270,
+        per_action: 204,
     };
 }
 

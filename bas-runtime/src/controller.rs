@@ -334,6 +334,8 @@ impl<'a> Controller<'a> {
         } = self;
         let mut rows = p.rbf_rows(z, rows).then_some(rows);
         let sd = p.state_dim();
+        // Only the policy's action variables: the rest of `a` is padding.
+        let na = p.actions().len();
         let mut search = Search::new(p.actions());
         let mut a = [0f32; MAX_ACTIONS];
         let mut queries = 0;
@@ -344,7 +346,11 @@ impl<'a> Controller<'a> {
                 break;
             }
             search.values(&mut a);
-            p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
+            p.normalise_from(
+                sd,
+                a.get(..na).unwrap_or(&[]),
+                z.get_mut(sd..).unwrap_or(&mut []),
+            );
             let (choice, _) = p.greedy_rows(rows.as_deref_mut(), z, |c| search.allowed(c));
             search.apply(choice);
             queries += 1;
@@ -403,6 +409,7 @@ impl<'a> Controller<'a> {
         } = self;
         let mut rows = p.rbf_rows(z, rows).then_some(rows);
         let sd = p.state_dim();
+        let na = p.actions().len();
         let spaces = p.actions();
         let total = ControllerKind::candidates(per_dim, spaces.len());
         // Loading guarantees per_dim >= 2; `max` lets the compiler see no division by zero.
@@ -420,7 +427,11 @@ impl<'a> Controller<'a> {
                 rest /= pd;
                 *v = s.value_of(k, pd - 1);
             }
-            p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
+            p.normalise_from(
+                sd,
+                a.get(..na).unwrap_or(&[]),
+                z.get_mut(sd..).unwrap_or(&mut []),
+            );
             let (_, v) = p.greedy_rows(rows.as_deref_mut(), z, |_| true);
             if best.is_none_or(|(_, b)| v > b) {
                 best = Some((a, v));
@@ -457,6 +468,7 @@ impl<'a> Controller<'a> {
     ) -> Decision {
         let p = &self.policy;
         let sd = p.state_dim();
+        let na = p.actions().len();
         let spaces = p.actions();
         let mut a = [0f32; MAX_ACTIONS];
         for ((v, s), &u) in a.iter_mut().zip(spaces).zip(&self.aam.pos) {
@@ -470,7 +482,11 @@ impl<'a> Controller<'a> {
                 truncated: true,
             };
         }
-        p.normalise_from(sd, &a, z.get_mut(sd..).unwrap_or(&mut []));
+        p.normalise_from(
+            sd,
+            a.get(..na).unwrap_or(&[]),
+            z.get_mut(sd..).unwrap_or(&mut []),
+        );
         let (choice, _) = p.greedy(z, |_| true);
         clock.done(counter);
         let st = &mut self.aam;
@@ -584,7 +600,19 @@ pub fn query_cost(policy: &Policy<'_>, m: &CostModel) -> u32 {
                 crate::basis::RbfKernel::Distance => exp.saturating_add(sqrt),
                 crate::basis::RbfKernel::Gaussian => exp,
             };
-            centres.saturating_mul(radial.saturating_add(m.per_centre_input.saturating_mul(inputs)))
+            // Inputs whose distance a query computes per centre: every one on the general
+            // path; through the per-decision cache none when the grid is laid out flat
+            // once per decision, otherwise the staging of each pass (about one input's
+            // worth).
+            let evaluated = if !policy.rbf_cached() {
+                inputs
+            } else if centres as usize <= crate::basis::PASS_CAP {
+                0
+            } else {
+                1
+            };
+            centres
+                .saturating_mul(radial.saturating_add(m.per_centre_input.saturating_mul(evaluated)))
         }
         Basis::Poly(p) => {
             let factors: u32 = p.exponents().iter().map(|&e| e as u32).sum();
