@@ -4,7 +4,8 @@
 //! (defaults 1000 10 lspi bas). Knobs, for studying what makes a policy robust:
 //! `RIDGE=x` (ridge per sample, default the trainer's), `START=w` (training episodes start
 //! with theta and theta_dot uniform in [-w, w], default the plant's 0.2), `TESTS=n` (test
-//! episodes per noise level, default 100), `FROM_REST=1` (test episodes start at (0, 0)).
+//! episodes per noise level, default 100), `FROM_REST=1` (test episodes start at (0, 0)),
+//! `MIRROR=1` (learn from the samples and their mirror images, `train --mirror`).
 //! Seeds run in parallel; the last two lines summarise each noise level.
 use bas_runtime::{Controller, Policy};
 use bas_trainer::presets::ControllerChoice;
@@ -87,6 +88,7 @@ fn main() {
             }
             let source = pendulum(10.0, train_start);
             let set = cfg.action_set(&source).unwrap();
+            cfg.mirror = std::env::var_os("MIRROR").is_some();
             let data = samples::collect(&source, episodes, &set, seed);
             let t = train(&data, &cfg, &indicatif::ProgressBar::hidden()).unwrap();
             let results = noises

@@ -133,6 +133,11 @@ struct TrainArgs {
     /// Extra-Trees: smallest node that is split.
     #[arg(long, default_value_t = 2, allow_negative_numbers = true)]
     n_min: usize,
+    /// Also learn from every sample's mirror image (-s, -a, r, -s'): twice the data from
+    /// the same episodes, for plants symmetric under negation (pendulum, double
+    /// integrator).
+    #[arg(long)]
+    mirror: bool,
     /// Print the training report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -275,9 +280,11 @@ fn train_config(a: &TrainArgs) -> Result<TrainConfig> {
     cfg.trees.n_trees = a.trees;
     cfg.trees.n_min = a.n_min;
     cfg.seed = a.seed;
+    cfg.mirror = a.mirror;
     // Check what can be checked before any work is done.
     let plant = cfg.build_plant()?;
     cfg.template(plant.as_ref())?;
+    cfg.check_mirror(plant.as_ref())?;
     Ok(cfg)
 }
 

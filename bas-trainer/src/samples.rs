@@ -161,6 +161,38 @@ impl Samples {
         h
     }
 
+    /// These transitions followed by their mirror images `(-s, -a, r, -s')`, as episodes
+    /// numbered after the last one. For a plant whose
+    /// [`mirror_symmetric`](firmware_sim::plants::PlantSpec::mirror_symmetric) holds, each
+    /// image is a transition the plant could have produced with the same reward, so this
+    /// doubles the data without another episode (and makes the learned policy as
+    /// symmetric as the basis).
+    pub fn with_mirror_images(&self) -> Samples {
+        let offset = self
+            .rows
+            .iter()
+            .map(|r| r.episode)
+            .max()
+            .map_or(0, |e| e + 1);
+        let neg = |v: &[f64]| v.iter().map(|x| -x).collect::<Vec<f64>>();
+        let images = self.rows.iter().map(|r| Transition {
+            episode: r.episode.saturating_add(offset),
+            step: r.step,
+            state: neg(&r.state),
+            action: neg(&r.action),
+            reward: r.reward,
+            next: neg(&r.next),
+            terminal: r.terminal,
+        });
+        let mut rows = self.rows.clone();
+        rows.extend(images);
+        Samples {
+            state_dim: self.state_dim,
+            action_dim: self.action_dim,
+            rows,
+        }
+    }
+
     /// Every transition's reward, in order.
     pub fn rewards(&self) -> Vec<f64> {
         self.rows.iter().map(|r| r.reward).collect()
@@ -375,6 +407,30 @@ mod test {
         ActionSet::Grid {
             vars: vec![(lo, hi, 1 << bits)],
         }
+    }
+
+    #[test]
+    fn mirror_images_follow_the_samples() {
+        let p = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
+        let s = collect(p.as_ref(), 20, &grid(p.as_ref(), 8), 4);
+        let m = s.with_mirror_images();
+        let n = s.rows.len();
+        assert_eq!(m.rows.len(), 2 * n);
+        assert_eq!(&m.rows[..n], &s.rows[..]);
+        let last = s.rows.iter().map(|r| r.episode).max().unwrap();
+        for (r, i) in s.rows.iter().zip(&m.rows[n..]) {
+            assert_eq!(i.episode, r.episode + last + 1);
+            assert_eq!(
+                (i.step, i.reward, i.terminal),
+                (r.step, r.reward, r.terminal)
+            );
+            let neg = |v: &[f64]| v.iter().map(|x| -x).collect::<Vec<_>>();
+            assert_eq!(
+                (&i.state, &i.action, &i.next),
+                (&neg(&r.state), &neg(&r.action), &neg(&r.next))
+            );
+        }
+        m.validate().unwrap();
     }
 
     #[test]

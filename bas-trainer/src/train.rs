@@ -77,6 +77,9 @@ pub struct TrainConfig {
     pub trees: ExtraTreesParams,
     /// Seed of every random choice in learning (tree building).
     pub seed: u64,
+    /// Learn from the samples and their mirror images
+    /// ([`Samples::with_mirror_images`]); only for a mirror-symmetric plant.
+    pub mirror: bool,
 }
 
 impl TrainConfig {
@@ -94,7 +97,19 @@ impl TrainConfig {
             fqi: FqiConfig::default(),
             trees: ExtraTreesParams::default(),
             seed: 0,
+            mirror: false,
         }
+    }
+
+    /// Refuses [`mirror`](Self::mirror) for a plant that is not mirror-symmetric.
+    pub fn check_mirror(&self, plant: &dyn Plant) -> Result<()> {
+        if self.mirror && !plant.mirror_symmetric() {
+            return Err(TrainError::Config(format!(
+                "--mirror: {} is not symmetric under negating state and action",
+                self.domain
+            )));
+        }
+        Ok(())
     }
 
     /// The plant this configuration trains for.
@@ -180,7 +195,7 @@ pub fn action_set_of(spec: &PolicySpec) -> ActionSet {
 /// What learning did.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct TrainReport {
-    /// Environment transitions used.
+    /// Environment transitions used (mirror images included).
     pub transitions: usize,
     /// Learning samples (binary samples for BAS).
     pub learning_samples: usize,
@@ -240,6 +255,14 @@ pub fn train(
             plant.action_dim()
         )));
     }
+    let mirrored;
+    let samples = if cfg.mirror {
+        cfg.check_mirror(plant.as_ref())?;
+        mirrored = samples.with_mirror_images();
+        &mirrored
+    } else {
+        samples
+    };
     let t = cfg.template(plant.as_ref())?;
     let gamma = cfg.discount(plant.as_ref());
     let mut report = TrainReport {

@@ -264,6 +264,32 @@ fn bad_input_is_one_line() {
     );
     fails(&as_refs(&t(&[])), "--episodes N");
     fails(
+        &[
+            "experiment",
+            "car-on-hill",
+            "--quick",
+            "--mirror",
+            "--out",
+            &out,
+        ],
+        "--mirror: only the pendulum experiment",
+    );
+    fails(
+        &[
+            "train",
+            "--domain",
+            "car-on-hill",
+            "--algo",
+            "fqi-trees",
+            "--episodes",
+            "5",
+            "--mirror",
+            "--out",
+            &out,
+        ],
+        "--mirror: car-on-hill is not symmetric",
+    );
+    fails(
         &as_refs(&t(&["--samples", "/nonexistent/s.csv"])),
         "/nonexistent/s.csv",
     );

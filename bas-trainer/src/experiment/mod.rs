@@ -70,6 +70,10 @@ pub struct ExperimentArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Pendulum only: every controller also learns from its samples' mirror images
+    /// (`train --mirror`), a departure from the paper's protocol.
+    #[arg(long)]
+    pub mirror: bool,
 }
 
 /// The experiments, in the paper's order.
@@ -253,6 +257,21 @@ impl Protocol {
         }
         c.seed = seed;
         Ok(p)
+    }
+
+    /// The same protocol with every controller learning from its samples' mirror images;
+    /// only the pendulum experiment has them (the car's hill is not symmetric, and the
+    /// double integrator's and the anytime experiment's protocols stay the paper's).
+    pub fn mirrored(self) -> Result<Self> {
+        match self {
+            Protocol::Pendulum(p) => {
+                Ok(Protocol::Pendulum(pendulum::Protocol { mirror: true, ..p }))
+            }
+            other => Err(TrainError::Config(format!(
+                "--mirror: only the pendulum experiment has it, not {}",
+                other.name()
+            ))),
+        }
     }
 
     /// Settings every experiment has.
@@ -462,7 +481,14 @@ pub fn run_experiment(args: &ExperimentArgs) -> Result<()> {
     };
     let protocols = names
         .iter()
-        .map(|n| Protocol::of(n, args.quick, args.reps, args.test_episodes, args.seed))
+        .map(|n| {
+            let p = Protocol::of(n, args.quick, args.reps, args.test_episodes, args.seed)?;
+            if args.mirror {
+                p.mirrored()
+            } else {
+                Ok(p)
+            }
+        })
         .collect::<Result<Vec<_>>>()?;
     let work = || -> Result<()> {
         for p in &protocols {

@@ -46,6 +46,10 @@ pub struct Protocol {
     pub curve_controllers: Vec<String>,
     /// FQI iterations (least squares; stops earlier when converged).
     pub fqi_iterations: usize,
+    /// Every controller learns from its samples and their mirror images
+    /// (`train --mirror`); off in the paper's protocol.
+    #[serde(default)]
+    pub mirror: bool,
 }
 
 impl Protocol {
@@ -77,6 +81,7 @@ impl Protocol {
                 .map(String::from)
                 .to_vec(),
                 fqi_iterations: 400,
+                mirror: false,
             }
         } else {
             Protocol {
@@ -105,6 +110,7 @@ impl Protocol {
                 .map(String::from)
                 .to_vec(),
                 fqi_iterations: 400,
+                mirror: false,
             }
         }
     }
@@ -149,6 +155,7 @@ impl Protocol {
             iterations: self.fqi_iterations,
             ..FqiConfig::default()
         };
+        cfg.mirror = self.mirror;
         Ok(cfg)
     }
 

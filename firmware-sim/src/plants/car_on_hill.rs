@@ -176,6 +176,7 @@ impl Plant for CarOnHill {
             goal_task: true,
             test_horizon: horizon,
             training_horizon: horizon,
+            mirror_symmetric: false,
         }
     }
     /// Uniform over p in [-1, 1) and v in [-3, 3]: Ernst et al. drew their one-step transitions

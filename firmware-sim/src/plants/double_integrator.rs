@@ -83,6 +83,7 @@ impl Plant for DoubleIntegrator {
             goal_task: false,
             test_horizon: TEST_HORIZON,
             training_horizon: TRAINING_HORIZON,
+            mirror_symmetric: true,
         }
     }
     /// Uniform over the whole operating range `[-1, 1]^2`.

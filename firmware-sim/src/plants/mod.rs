@@ -78,6 +78,10 @@ pub trait Plant: Send + Sync {
         next: &mut [f64],
     ) -> Outcome;
 
+    /// See [`PlantSpec::mirror_symmetric`].
+    fn mirror_symmetric(&self) -> bool {
+        self.spec().mirror_symmetric
+    }
     /// Canonical name: `"pendulum"`, `"double-integrator"` or `"car-on-hill"`.
     fn name(&self) -> &'static str {
         self.spec().name
@@ -143,6 +147,12 @@ pub struct PlantSpec {
     pub test_horizon: usize,
     /// Longest random training episode.
     pub training_horizon: usize,
+    /// Whether negating state and action, `(s, a, s') -> (-s, -a, -s')`, maps the
+    /// dynamics, the reward, the termination and the actuator noise onto themselves, so
+    /// that the mirror image of a transition is a transition of the same plant with the
+    /// same reward (the pendulum and the double integrator; not the car, whose hill is
+    /// not symmetric). The trainer can then add each sample's mirror image.
+    pub mirror_symmetric: bool,
 }
 
 /// Optional overrides of a plant's defaults; `None` keeps the paper's setting.
@@ -351,6 +361,45 @@ mod test {
         let x = rk4([1.0, 0.0], 0.01, 200, |x| [x[1], -x[0]]);
         assert!((x[0] - 2.0f64.cos()).abs() < 1e-9);
         assert!((x[1] + 2.0f64.sin()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn mirror_symmetric_plants_mirror_their_transitions() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let quiet = PlantConfig {
+            noise: Some(0.0),
+            period: None,
+        };
+        let mut checked = 0;
+        for d in Domain::ALL {
+            let plant = build(d, &quiet).unwrap();
+            if !plant.mirror_symmetric() {
+                continue;
+            }
+            let (sd, (lo, hi)) = (plant.state_dim(), plant.action_range(0));
+            for _ in 0..200 {
+                let s: Vec<f64> = (0..sd).map(|_| rng.random_range(-1.2..1.2)).collect();
+                let a = [rng.random_range(lo..=hi)];
+                let (neg_s, neg_a): (Vec<f64>, [f64; 1]) =
+                    (s.iter().map(|x| -x).collect(), [-a[0]]);
+                let (mut n, mut m) = (vec![0.0; sd], vec![0.0; sd]);
+                let o = plant.step(&s, &a, &mut rng, &mut n);
+                let p = plant.step(&neg_s, &neg_a, &mut rng, &mut m);
+                assert_eq!(o, p, "{d}: {s:?} {a:?}");
+                for (x, y) in n.iter().zip(&m) {
+                    assert!((x + y).abs() <= 1e-12 * (1.0 + x.abs()), "{d}: {n:?} {m:?}");
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(
+            checked, 400,
+            "pendulum and double integrator are mirror-symmetric"
+        );
+        // The car's hill is not symmetric.
+        let car = build(Domain::CarOnHill, &quiet).unwrap();
+        assert!(!car.mirror_symmetric());
     }
 
     #[test]

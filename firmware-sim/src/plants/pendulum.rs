@@ -120,6 +120,7 @@ impl Plant for Pendulum {
             goal_task: false,
             test_horizon: TEST_HORIZON,
             training_horizon: TRAINING_HORIZON,
+            mirror_symmetric: true,
         }
     }
     /// theta and theta_dot each uniform in [-0.2, 0.2]: the paper only says "a randomly
