@@ -64,6 +64,19 @@ fn pendulum_bas_lspi_balances_with_little_force() {
     let r20 = evaluate(&trained, Domain::Pendulum, noise(20.0), 100, 6);
     assert!(r20.success_rate >= 0.8, "20 N: {}", r20.success_rate);
     assert!(r20.mean_abs_action[0] > r10.mean_abs_action[0]);
+    // With every sample's mirror image (`--mirror`, the same episodes), the 20 N success
+    // over 100 training seeds is 99.1% and the lowest 94% (README); a floor again.
+    let mirrored = TrainConfig {
+        mirror: true,
+        ..cfg.clone()
+    };
+    let tm = train_random(&mirrored, 1000, 11, &quiet()).unwrap();
+    let m20 = evaluate(&tm, Domain::Pendulum, noise(20.0), 100, 6);
+    assert!(
+        m20.success_rate >= 0.9,
+        "20 N, mirrored: {}",
+        m20.success_rate
+    );
     // Same seed, same blob: training is deterministic.
     assert_eq!(
         train_random(&cfg, 1000, 11, &quiet()).unwrap().blob,
