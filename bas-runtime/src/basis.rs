@@ -347,16 +347,20 @@ impl RbfRows {
 }
 
 impl Rbf<'_> {
-    /// Whether the grid fits a per-decision [`RbfRows`] cache: at most [`ROW_CAP`] rows
-    /// and [`LAST_CAP`] levels of the last input.
-    pub(crate) fn cacheable(&self) -> bool {
-        let Some((&last, outer)) = self.counts().split_last() else {
-            return false;
-        };
+    /// `(rows, levels of the last input)` of the grid if it fits a per-decision
+    /// [`RbfRows`] cache: at most [`ROW_CAP`] rows and [`LAST_CAP`] levels.
+    fn cache_shape(&self) -> Option<(usize, usize)> {
+        let (&last, outer) = self.counts().split_last()?;
         let rows = outer
             .iter()
-            .try_fold(1usize, |p, &c| p.checked_mul(usize::from(c)));
-        rows.is_some_and(|r| r <= ROW_CAP) && usize::from(last) <= LAST_CAP
+            .try_fold(1usize, |p, &c| p.checked_mul(usize::from(c)))?;
+        let last = usize::from(last);
+        (rows <= ROW_CAP && last <= LAST_CAP).then_some((rows, last))
+    }
+
+    /// Whether the grid fits a per-decision [`RbfRows`] cache.
+    pub(crate) fn cacheable(&self) -> bool {
+        self.cache_shape().is_some()
     }
 
     /// Fills `cache` for leading inputs `lead` (all inputs but the last); `false` (and
@@ -365,22 +369,13 @@ impl Rbf<'_> {
         cache.n_rows = 0;
         cache.n_last = 0;
         cache.flat = false;
-        let Some((&last_count, outer)) = self.counts().split_last() else {
+        let Some((n_rows, n_last)) = self.cache_shape() else {
             return false;
         };
+        let outer = self.counts().split_last().map_or(&[][..], |(_, o)| o);
         let Some(lead) = lead.get(..outer.len()) else {
             return false;
         };
-        let n_last = usize::from(last_count);
-        let n_rows = outer
-            .iter()
-            .try_fold(1usize, |p, &c| p.checked_mul(usize::from(c)));
-        let Some(n_rows) = n_rows.filter(|&r| r <= ROW_CAP) else {
-            return false;
-        };
-        if n_last > LAST_CAP {
-            return false;
-        }
         // The rows in odometer order (last leading input fastest), each summed from 0.0
         // in input order: built input by input, every row so far expanding in place
         // (from the back) into one row per level of the next input.
@@ -411,7 +406,6 @@ impl Rbf<'_> {
         }
         cache.n_rows = n_rows;
         cache.n_last = n_last;
-        cache.flat = false;
         cache.flat = n_rows.saturating_mul(n_last) <= PASS_CAP && cache.stage(0) > 0;
         true
     }
