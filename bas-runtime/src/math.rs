@@ -120,10 +120,20 @@ mod arm {
 }
 
 /// The correctly rounded square root: `libm::sqrtf` (a `sqrtss` on x86-64).
-#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+#[cfg(not(any(feature = "std", all(target_arch = "arm", target_abi = "eabihf"))))]
 #[inline(always)]
 pub fn sqrt(x: f32) -> f32 {
     libm::sqrtf(x)
+}
+
+/// The correctly rounded square root: with `std`, `f32::sqrt`, the same bits as
+/// `libm::sqrtf` (IEEE-754 rounds a square root correctly) but an operation the compiler
+/// knows, so it can evaluate several at once in SIMD lanes (`sqrtps`) where `libm`'s
+/// per-call intrinsic keeps it scalar.
+#[cfg(all(feature = "std", not(all(target_arch = "arm", target_abi = "eabihf"))))]
+#[inline(always)]
+pub fn sqrt(x: f32) -> f32 {
+    x.sqrt()
 }
 
 // libm 0.2's constants, by their bits.
@@ -285,6 +295,22 @@ mod test {
             "exp_exact({x:e} = {:#x}) = {a:e}, libm {b:e}",
             x.to_bits()
         );
+    }
+
+    #[test]
+    fn sqrt_is_libm_on_a_sample() {
+        // Whichever implementation this build uses (f32::sqrt with `std`), the bits are
+        // libm's: both are correctly rounded. NaN payloads aside, every 991st pattern.
+        let mut b = 0u32;
+        while let Some(n) = b.checked_add(991) {
+            let x = f32::from_bits(b);
+            let (got, want) = (sqrt(x), libm::sqrtf(x));
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "{x:e}"
+            );
+            b = n;
+        }
     }
 
     #[test]
