@@ -2,7 +2,11 @@
 //! blobs (`firmware/blobs`, the paper's architectures with deterministic pseudo-random
 //! weights; the cost of a decision does not depend on the weights' values).
 //!
-//! `cargo bench -p bas-runtime --bench decide`
+//! `cargo bench -p bas-runtime --bench decide --features std`
+//!
+//! (`std` as the trainer and the simulator build the runtime: it lets the compiler
+//! vectorise the square roots of the radial functions; without it the numbers are the
+//! `no_std` build's.)
 //!
 //! Each iteration decides 1,000 states of a fixed pseudo-random sequence inside the
 //! pendulum's domain, through a `SimCounter` with an unlimited budget (what
