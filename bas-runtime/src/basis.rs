@@ -990,14 +990,20 @@ impl<'o, 'w> LinearValues<'o, 'w> {
     }
 }
 
+/// Every block allowed, as an `allowed` mask of [`argmax`] (blocks are at most
+/// [`MAX_BLOCKS`](crate::MAX_BLOCKS) = 64).
+pub const ANY_BLOCK: u64 = u64::MAX;
+
 /// The allowed index with the largest value (ties go to the lowest index), and that
-/// value; `(0, -inf)` when nothing is allowed. The greedy rule of every controller.
+/// value; `(0, -inf)` when nothing is allowed. Index `b` is allowed when bit `b` of
+/// `allowed` is set ([`ANY_BLOCK`]: all). The greedy rule of every controller.
 #[inline]
-pub fn argmax(values: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
+pub fn argmax(values: &[f32], allowed: u64) -> (usize, f32) {
     let mut best = (0usize, f32::NEG_INFINITY);
     let mut found = false;
     for (b, &v) in values.iter().enumerate() {
-        if allowed(b) && (!found || v > best.1) {
+        let ok = b < 64 && (allowed >> (b & 63)) & 1 == 1;
+        if ok && (!found || v > best.1) {
             best = (b, v);
             found = true;
         }

@@ -272,7 +272,7 @@ impl<'a> Policy<'a> {
     /// that value. This is the greedy rule the runtime acts by and the trainer improves
     /// policies by.
     #[inline]
-    pub fn greedy(&self, z: &[f32], allowed: impl Fn(usize) -> bool) -> (usize, f32) {
+    pub fn greedy(&self, z: &[f32], allowed: u64) -> (usize, f32) {
         // Most policies have few blocks (BAS with one action variable: 2); a small array
         // spares zeroing all MAX_BLOCKS entries on every query.
         // Each array lives in its own (not inlined) frame, so that the large one costs
@@ -323,7 +323,7 @@ impl<'a> Policy<'a> {
         &self,
         rows: Option<&mut crate::basis::RbfRows>,
         z: &[f32],
-        allowed: impl Fn(usize) -> bool,
+        allowed: u64,
     ) -> (usize, f32) {
         if let (Some(rows), Basis::Rbf(r)) = (rows, &self.body.basis) {
             let mut values = [0f32; 2];
@@ -344,11 +344,7 @@ impl<'a> Policy<'a> {
     }
 
     #[inline(never)]
-    fn greedy_in<const N: usize>(
-        &self,
-        z: &[f32],
-        allowed: impl Fn(usize) -> bool,
-    ) -> (usize, f32) {
+    fn greedy_in<const N: usize>(&self, z: &[f32], allowed: u64) -> (usize, f32) {
         let mut values = [0f32; N];
         let n = self.blocks.min(N);
         let values = values.get_mut(..n).unwrap_or(&mut []);

@@ -89,6 +89,23 @@ impl<'s, 'a> Search<'s, 'a> {
                 .all(|(j, s)| self.step < s.bits() || choice & (1 << j) == 0)
     }
 
+    /// The allowed choices as a bit mask (bit `c` set when [`allowed`](Self::allowed)`(c)`),
+    /// as [`argmax`](crate::basis::argmax) takes them.
+    #[inline]
+    pub fn allowed_mask(&self) -> u64 {
+        // Variables whose decisions are all made; a choice may not set their bits. At
+        // most 2^MAX_ACTIONS = 16 choices, so every shift is in range.
+        let finished = self
+            .spaces
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| self.step >= s.bits())
+            .fold(0usize, |m, (j, _)| m | 1 << j);
+        (0..self.choices())
+            .filter(|&c| c & finished == 0)
+            .fold(0u64, |m, c| m | 1 << (c & 63))
+    }
+
     /// Takes decision `choice` and moves to the next point. Does nothing once done or for
     /// a choice that is not allowed.
     #[inline]

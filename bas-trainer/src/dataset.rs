@@ -174,9 +174,7 @@ pub fn allowed_mask(policy: &Policy<'_>, step: u8) -> u64 {
     for _ in 0..step {
         s.apply(0);
     }
-    (0..s.choices())
-        .filter(|&c| s.allowed(c))
-        .fold(0u64, |m, c| m | (1 << c))
+    s.allowed_mask()
 }
 
 /// Allowed-choice masks of every search step, indexed by step (the last entry is the
@@ -410,7 +408,7 @@ impl LinearData {
                             }
                             block_values(&phi[i * nf..(i + 1) * nf], w, nf, &mut out);
                             let mask = allowed[i];
-                            let (b, v) = bas_runtime::basis::argmax(&out, |b| mask & (1 << b) != 0);
+                            let (b, v) = bas_runtime::basis::argmax(&out, mask);
                             blocks.push(b as u16);
                             values.push(v);
                         }

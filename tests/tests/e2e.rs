@@ -135,8 +135,10 @@ fn trainer_and_runtime_decide_alike() {
         push_features(&policy, &z, &mut phi);
         let mut v = [0f32; 2];
         block_values(&phi, w, nf, &mut v);
-        let trainer = bas_runtime::basis::argmax(&v, |_| true).0;
-        let runtime = policy.greedy(&z[..policy.inputs()], |_| true).0;
+        let trainer = bas_runtime::basis::argmax(&v, bas_runtime::basis::ANY_BLOCK).0;
+        let runtime = policy
+            .greedy(&z[..policy.inputs()], bas_runtime::basis::ANY_BLOCK)
+            .0;
         assert_eq!(trainer, runtime, "state {s:?} action {a:?}");
 
         // The whole search, replayed with the trainer's rule.
@@ -147,7 +149,7 @@ fn trainer_and_runtime_decide_alike() {
             let mut phi = Vec::new();
             push_features(&policy, &input(&policy, &s, &p), &mut phi);
             block_values(&phi, w, nf, &mut v);
-            search.apply(bas_runtime::basis::argmax(&v, |_| true).0);
+            search.apply(bas_runtime::basis::argmax(&v, bas_runtime::basis::ANY_BLOCK).0);
         }
         let mut p = [0f32];
         search.values(&mut p);
