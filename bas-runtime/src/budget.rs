@@ -116,19 +116,19 @@ impl CostModel {
     /// the loop besides the radial function. Refit after any change to the decision path
     /// (BENCHMARKS.md, "Cost model").
     pub const CORTEX_M4F: CostModel = CostModel {
-        decide: 738,
-        per_input: 333,
+        decide: 748,
+        per_input: 343,
         query: 0,
         per_centre_input: 19,
-        exp_exact: 48,
-        exp_fast: 28,
+        exp_exact: 46,
+        exp_fast: 27,
         sqrt_exact: 1,
         sqrt_fast: 3,
-        per_term_factor: 17,
-        per_weight: 4,
+        per_term_factor: 16,
+        per_weight: 5,
         per_tree_node: 19,
         per_block: 0,
-        per_action: 204,
+        per_action: 216,
     };
 }
 
