@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::action::ActionSpace;
-use crate::basis::{Basis, RbfRows, ANY_BLOCK, MAX_INPUTS};
+use crate::basis::{Basis, RbfRows, MAX_INPUTS};
 use crate::budget::{CostModel, CycleCounter};
 use crate::le::F32s;
 use crate::math::MathKernel;
@@ -380,7 +380,7 @@ impl<'a> Controller<'a> {
         if !clock.query(counter) {
             return self.nothing();
         }
-        let (best, _) = p.greedy(z, ANY_BLOCK);
+        let (best, _) = p.greedy(z, crate::basis::ANY_BLOCK);
         clock.done(counter);
         let mut action = Action::new();
         for j in 0..n {
@@ -432,7 +432,7 @@ impl<'a> Controller<'a> {
                 a.get(..na).unwrap_or(&[]),
                 z.get_mut(sd..).unwrap_or(&mut []),
             );
-            let (_, v) = p.greedy_rows(rows.as_deref_mut(), z, ANY_BLOCK);
+            let (_, v) = p.greedy_rows(rows.as_deref_mut(), z, crate::basis::ANY_BLOCK);
             if best.is_none_or(|(_, b)| v > b) {
                 best = Some((a, v));
             }
@@ -487,7 +487,7 @@ impl<'a> Controller<'a> {
             a.get(..na).unwrap_or(&[]),
             z.get_mut(sd..).unwrap_or(&mut []),
         );
-        let (choice, _) = p.greedy(z, ANY_BLOCK);
+        let (choice, _) = p.greedy(z, crate::basis::ANY_BLOCK);
         clock.done(counter);
         let st = &mut self.aam;
         for (j, s) in spaces.iter().enumerate() {
@@ -660,7 +660,7 @@ mod test {
                 s.values(&mut a);
                 let mut z = [0f32; 3];
                 p.normalise(&[state[0], state[1], a[0]], &mut z);
-                let (c, _) = p.greedy(&z, ANY_BLOCK);
+                let (c, _) = p.greedy(&z, crate::basis::ANY_BLOCK);
                 s.apply(c);
             }
             let mut a = [0f32; 1];
