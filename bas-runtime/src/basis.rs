@@ -363,6 +363,13 @@ impl Rbf<'_> {
         self.cache_shape().is_some()
     }
 
+    /// Whether the cache lays the whole grid out flat once per decision (at most
+    /// [`PASS_CAP`] centres) rather than pass by pass.
+    pub(crate) fn flat_cache(&self) -> bool {
+        self.cache_shape()
+            .is_some_and(|(rows, last)| lays_flat(rows, last))
+    }
+
     /// Fills `cache` for leading inputs `lead` (all inputs but the last); `false` (and
     /// `cache` unusable) unless the grid is [`cacheable`](Self::cacheable).
     pub(crate) fn rows(&self, lead: &[f32], cache: &mut RbfRows) -> bool {
@@ -406,7 +413,7 @@ impl Rbf<'_> {
         }
         cache.n_rows = n_rows;
         cache.n_last = n_last;
-        cache.flat = n_rows.saturating_mul(n_last) <= PASS_CAP && cache.stage(0) > 0;
+        cache.flat = lays_flat(n_rows, n_last) && cache.stage(0) > 0;
         true
     }
 
@@ -534,6 +541,11 @@ impl Rbf<'_> {
         }
         true
     }
+}
+
+/// Whether a cached grid of `rows` x `last` centres is laid out flat once per decision.
+fn lays_flat(rows: usize, last: usize) -> bool {
+    last > 0 && rows.saturating_mul(last) <= PASS_CAP
 }
 
 /// The `f32` in a 4-byte chunk (0 for any other length, which `chunks_exact(4)` never gives).

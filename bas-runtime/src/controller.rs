@@ -606,7 +606,7 @@ pub fn query_cost(policy: &Policy<'_>, m: &CostModel) -> u32 {
             // worth).
             let evaluated = if !policy.rbf_cached() {
                 inputs
-            } else if centres as usize <= crate::basis::PASS_CAP {
+            } else if r.flat_cache() {
                 0
             } else {
                 1
