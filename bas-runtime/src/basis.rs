@@ -275,10 +275,12 @@ impl<'a> Rbf<'a> {
 pub(crate) const ROW_CAP: usize = 32;
 /// Most levels of the last input that a per-decision [`RbfRows`] cache holds.
 pub(crate) const LAST_CAP: usize = 16;
-/// Centres evaluated per pass over flat arrays in [`Rbf::values_rows`]; a grid of at
-/// most this many centres is laid out flat once per decision.
+/// Centres evaluated per pass over the cells of [`RbfRows`]; a grid of at most this many
+/// centres is laid out once per decision.
 pub(crate) const PASS_CAP: usize = 32;
-/// The state's share of every centre, computed once per decision.
+
+/// Everything a query of a one-action-variable RBF policy needs besides the action,
+/// computed once per decision.
 ///
 /// During one decision with one action variable only the last basis input (the action)
 /// changes from query to query; the state inputs come first. A centre's squared distance
@@ -286,21 +288,30 @@ pub(crate) const PASS_CAP: usize = 32;
 /// the leading inputs (one per *row* of the grid) is the same for every query, and
 /// `r2 = base + (x - level)^2` has the bits of the full sum.
 ///
-/// A query then runs over flat arrays of `(base, level)` per centre in feature order,
-/// [`PASS_CAP`] centres a pass: one squared difference, the radial function and the
-/// weights per centre, nothing else. A grid of at most [`PASS_CAP`] centres (the paper's
-/// pendulum has 27) is laid out flat here, once per decision; a bigger one is laid out
-/// pass by pass from the rows.
+/// A query then runs over *cells*, one per centre in feature order: `(base, level,
+/// weight in block 0, weight in block 1)`, adjacent in memory so that a centre's four
+/// operands are one load, and nothing else per centre but the squared difference, the
+/// radial function and the two multiply-adds. A grid of at most [`PASS_CAP`] centres (the
+/// paper's pendulum has 27) is laid out once per decision; a bigger one is laid out pass
+/// by pass from the rows.
 #[derive(Clone, Debug)]
 pub(crate) struct RbfRows {
     rows: [f32; ROW_CAP],
     n_rows: usize,
     last: [f32; LAST_CAP],
     n_last: usize,
-    base: [f32; PASS_CAP],
-    level: [f32; PASS_CAP],
-    /// Whether `base` and `level` hold the whole grid.
-    flat: bool,
+    cells: [[f32; 4]; PASS_CAP],
+    /// Centres laid out in `cells`: the whole grid when it fits, else 0 (staged per pass).
+    flat: usize,
+    /// Each block's sum before the radial features: `0 + ` its constant feature's weight.
+    start: [f32; 2],
+    /// `-(2 sigma^2)`.
+    neg_two_s2: f32,
+    distance: bool,
+    /// Index of the first radial weight of block 0, and the features per block.
+    first: usize,
+    features: usize,
+    blocks: usize,
 }
 
 impl RbfRows {
@@ -311,10 +322,21 @@ impl RbfRows {
             n_rows: 0,
             last: [0.0; LAST_CAP],
             n_last: 0,
-            base: [0.0; PASS_CAP],
-            level: [0.0; PASS_CAP],
-            flat: false,
+            cells: [[0.0; 4]; PASS_CAP],
+            flat: 0,
+            start: [0.0; 2],
+            neg_two_s2: 0.0,
+            distance: false,
+            first: 0,
+            features: 0,
+            blocks: 0,
         }
+    }
+
+    /// Whether the whole grid is laid out in the cells (one pass per query).
+    #[cfg(test)]
+    pub(crate) fn is_flat(&self) -> bool {
+        self.flat > 0
     }
 
     /// Rows per pass: as many whole rows as [`PASS_CAP`] centres hold.
@@ -322,10 +344,10 @@ impl RbfRows {
         (PASS_CAP / self.n_last.max(1)).max(1)
     }
 
-    /// Lays out the centres of the rows from `row` on (one pass's worth) flat, as
-    /// `(base, level)` in feature order; returns how many centres.
+    /// Lays out the cells of the rows from `row` on (one pass's worth), with their
+    /// weights from `weights`; returns how many centres.
     #[inline(never)]
-    fn stage(&mut self, row: usize) -> usize {
+    fn stage(&mut self, row: usize, weights: F32s<'_>) -> usize {
         let end = self.n_rows.min(row.saturating_add(self.rows_per_pass()));
         let rows = self.rows.get(row..end).unwrap_or(&[]);
         let last = self.last.get(..self.n_last).unwrap_or(&[]);
@@ -336,13 +358,121 @@ impl RbfRows {
         else {
             return 0;
         };
-        let mut slots = self.base.iter_mut().zip(self.level.iter_mut());
+        // Block 0's weights of these cells, and block 1's (`features` further on; zeros
+        // for a one-block policy, whose second sum is never read).
+        let w = self.first.saturating_add(row.saturating_mul(last.len()));
+        let w0 = weights.sub(w, n).iter().chain(core::iter::repeat(0.0));
+        let w1 = if self.blocks > 1 {
+            weights.sub(w.saturating_add(self.features), n)
+        } else {
+            F32s::default()
+        };
+        let mut ws = w0.zip(w1.iter().chain(core::iter::repeat(0.0)));
+        let mut cells = self.cells.iter_mut();
         for &r in rows {
-            for (&v, (b, l)) in last.iter().zip(slots.by_ref()) {
-                (*b, *l) = (r, v);
+            for ((&v, c), (w0, w1)) in last.iter().zip(cells.by_ref()).zip(ws.by_ref()) {
+                *c = [r, v, w0, w1];
             }
         }
         n
+    }
+
+    /// The values of the cached policy's blocks (`out`, one or two) at last input `x`:
+    /// the same bits as [`Basis::values`]. `weights` are the policy's, as given to
+    /// [`Rbf::rows`]. Returns `false`, doing nothing, for more than two blocks.
+    #[inline(never)]
+    pub(crate) fn values(
+        &mut self,
+        x: f32,
+        kernel: MathKernel,
+        weights: F32s<'_>,
+        out: &mut [f32],
+    ) -> bool {
+        match kernel {
+            MathKernel::Exact => self.values_with(x, weights, out, exp_exact, |x, o| {
+                MathKernel::Exact.exp_slice(x, o)
+            }),
+            MathKernel::Fast => self.values_with(x, weights, out, exp_fast, |x, o| {
+                MathKernel::Fast.exp_slice(x, o)
+            }),
+        }
+    }
+
+    #[inline(always)]
+    fn values_with(
+        &mut self,
+        x: f32,
+        weights: F32s<'_>,
+        out: &mut [f32],
+        exp: impl Fn(f32) -> f32,
+        exp_slice: impl Fn(&[f32], &mut [f32]),
+    ) -> bool {
+        if out.len() > 2 {
+            return false;
+        }
+        // LinearValues's arithmetic: each block's sum from 0.0, in feature order.
+        let mut acc = self.start;
+        let neg_two_s2 = self.neg_two_s2;
+        let distance = self.distance;
+        let arg = |base: f32, level: f32| {
+            let d = x - level;
+            let r2 = base + d * d;
+            let r = if distance { crate::math::sqrt(r2) } else { r2 };
+            r / neg_two_s2
+        };
+        let (step, passes) = if self.flat > 0 {
+            (self.n_rows, 1)
+        } else {
+            let per = self.rows_per_pass();
+            (per, self.n_rows.div_ceil(per))
+        };
+        // Off the microcontroller the radial functions go through an array, so that the
+        // compiler evaluates several at once in SIMD lanes (the same IEEE-754 operations
+        // lane by lane, hence the same bits); on it, one fused loop keeps everything in
+        // registers and the stack small.
+        for k in 0..passes {
+            let m = if self.flat > 0 {
+                self.flat
+            } else {
+                self.stage(k * step, weights)
+            };
+            let Some(cells) = self.cells.get(..m) else {
+                return false;
+            };
+            #[cfg(not(target_arch = "arm"))]
+            {
+                let _ = &exp;
+                let mut args = [0f32; PASS_CAP];
+                let mut phis = [0f32; PASS_CAP];
+                if let (Some(args), Some(phis)) = (args.get_mut(..m), phis.get_mut(..m)) {
+                    for (a, &[b, l, _, _]) in args.iter_mut().zip(cells) {
+                        *a = arg(b, l);
+                    }
+                    exp_slice(args, phis);
+                    for (&p, &[_, _, w, _]) in phis.iter().zip(cells) {
+                        acc[0] += w * p;
+                    }
+                    for (&p, &[_, _, _, w]) in phis.iter().zip(cells) {
+                        acc[1] += w * p;
+                    }
+                }
+            }
+            #[cfg(target_arch = "arm")]
+            {
+                let _ = &exp_slice;
+                let [mut a0, mut a1] = acc;
+                for &[b, l, w0, w1] in cells {
+                    let p = exp(arg(b, l));
+                    a0 += w0 * p;
+                    a1 += w1 * p;
+                }
+                acc = [a0, a1];
+            }
+        }
+        for (o, a) in out.iter_mut().zip(acc) {
+            *o = a;
+        }
+        true
     }
 }
 
@@ -363,22 +493,32 @@ impl Rbf<'_> {
         self.cache_shape().is_some()
     }
 
-    /// Whether the cache lays the whole grid out flat once per decision (at most
-    /// [`PASS_CAP`] centres) rather than pass by pass.
+    /// Whether the cache lays the whole grid out once per decision (at most [`PASS_CAP`]
+    /// centres) rather than pass by pass.
     pub(crate) fn flat_cache(&self) -> bool {
         self.cache_shape()
             .is_some_and(|(rows, last)| lays_flat(rows, last))
     }
 
-    /// Fills `cache` for leading inputs `lead` (all inputs but the last); `false` (and
-    /// `cache` unusable) unless the grid is [`cacheable`](Self::cacheable).
-    pub(crate) fn rows(&self, lead: &[f32], cache: &mut RbfRows) -> bool {
+    /// Fills `cache` for leading inputs `lead` (all inputs but the last) and the policy's
+    /// `weights` of `blocks` blocks (one or two); `false` (and `cache` unusable) unless
+    /// the grid is [`cacheable`](Self::cacheable).
+    pub(crate) fn rows(
+        &self,
+        lead: &[f32],
+        weights: F32s<'_>,
+        blocks: usize,
+        cache: &mut RbfRows,
+    ) -> bool {
         cache.n_rows = 0;
         cache.n_last = 0;
-        cache.flat = false;
+        cache.flat = 0;
         let Some((n_rows, n_last)) = self.cache_shape() else {
             return false;
         };
+        if !(1..=2).contains(&blocks) {
+            return false;
+        }
         let outer = self.counts().split_last().map_or(&[][..], |(_, o)| o);
         let Some(lead) = lead.get(..outer.len()) else {
             return false;
@@ -411,133 +551,27 @@ impl Rbf<'_> {
         for (o, v) in cache.last.iter_mut().zip(last.iter()) {
             *o = v;
         }
+        let constant = usize::from(self.constant);
+        let features = n_rows * n_last + constant;
         cache.n_rows = n_rows;
         cache.n_last = n_last;
-        cache.flat = lays_flat(n_rows, n_last) && cache.stage(0) > 0;
-        true
-    }
-
-    /// The values of one or two blocks (`out.len()`) at last input `x`, the leading
-    /// inputs' share taken from `rows`: the same bits as [`Basis::values`]. Returns
-    /// `false`, doing nothing, for more than two blocks.
-    #[inline(never)]
-    pub(crate) fn values_rows(
-        &self,
-        rows: &mut RbfRows,
-        x: f32,
-        kernel: MathKernel,
-        weights: &[u8],
-        out: &mut [f32],
-    ) -> bool {
-        match kernel {
-            MathKernel::Exact => self.values_rows_with(rows, x, weights, out, exp_exact, |x, o| {
-                MathKernel::Exact.exp_slice(x, o)
-            }),
-            MathKernel::Fast => self.values_rows_with(rows, x, weights, out, exp_fast, |x, o| {
-                MathKernel::Fast.exp_slice(x, o)
-            }),
-        }
-    }
-
-    #[inline(always)]
-    fn values_rows_with(
-        &self,
-        rows: &mut RbfRows,
-        x: f32,
-        weights: &[u8],
-        out: &mut [f32],
-        exp: impl Fn(f32) -> f32,
-        exp_slice: impl Fn(&[f32], &mut [f32]),
-    ) -> bool {
-        let n = rows.n_rows.saturating_mul(rows.n_last);
-        let features = n + usize::from(self.constant);
-        let (w0, w1) = weights.split_at(features.saturating_mul(4).min(weights.len()));
-        let two = match out.len() {
-            1 => false,
-            2 => true,
-            _ => return false,
-        };
-        let w1 = if two { w1 } else { &[] };
-        // LinearValues's arithmetic: each block's sum from 0.0, in feature order.
-        let mut acc = [0.0f32; 2];
-        let (mut w0, mut w1) = if self.constant {
-            let (c0, w0) = w0.split_at_checked(4).unwrap_or((&[], &[]));
-            let (c1, w1) = w1.split_at_checked(4).unwrap_or((&[], &[]));
-            acc = [acc[0] + le_f32(c0), acc[1] + le_f32(c1)];
-            (w0, w1)
-        } else {
-            (w0, w1)
-        };
-        let neg_two_s2 = -(2.0 * self.sigma * self.sigma);
-        let distance = self.kernel == RbfKernel::Distance;
-        let arg = |base: f32, level: f32| {
-            let d = x - level;
-            let r2 = base + d * d;
-            let r = if distance { crate::math::sqrt(r2) } else { r2 };
-            r / neg_two_s2
-        };
-        // Pass after pass over the flat arrays (one pass when the grid is laid out flat).
-        // Off the microcontroller the radial functions go through an array, so that the
-        // compiler evaluates several at once in SIMD lanes (the same IEEE-754 operations
-        // lane by lane, hence the same bits); on it, one fused loop keeps everything in
-        // registers and the stack small.
-        let (step, passes) = if rows.flat {
-            (rows.n_rows, 1)
-        } else {
-            let per = rows.rows_per_pass();
-            (per, rows.n_rows.div_ceil(per))
-        };
-        for k in 0..passes {
-            let m = if rows.flat { n } else { rows.stage(k * step) };
-            let (Some(base), Some(level)) = (rows.base.get(..m), rows.level.get(..m)) else {
-                return false;
+        cache.first = constant;
+        cache.features = features;
+        cache.blocks = blocks;
+        cache.start = if self.constant {
+            let c1 = if blocks > 1 {
+                weights.get(features)
+            } else {
+                0.0
             };
-            let (p0, r0) = w0.split_at(m.saturating_mul(4).min(w0.len()));
-            let (p1, r1) = w1.split_at(m.saturating_mul(4).min(w1.len()));
-            (w0, w1) = (r0, r1);
-            let centres = base.iter().zip(level);
-            #[cfg(not(target_arch = "arm"))]
-            {
-                let _ = &exp;
-                let mut args = [0f32; PASS_CAP];
-                let mut phis = [0f32; PASS_CAP];
-                if let (Some(args), Some(phis)) = (args.get_mut(..m), phis.get_mut(..m)) {
-                    for (a, (&b, &l)) in args.iter_mut().zip(centres) {
-                        *a = arg(b, l);
-                    }
-                    exp_slice(args, phis);
-                    for (&p, c) in phis.iter().zip(p0.chunks_exact(4)) {
-                        acc[0] += le_f32(c) * p;
-                    }
-                    for (&p, c) in phis.iter().zip(p1.chunks_exact(4)) {
-                        acc[1] += le_f32(c) * p;
-                    }
-                }
-            }
-            #[cfg(target_arch = "arm")]
-            {
-                let _ = &exp_slice;
-                let [mut a0, mut a1] = acc;
-                if two {
-                    let weights = p0.chunks_exact(4).zip(p1.chunks_exact(4));
-                    for ((&b, &l), (c0, c1)) in centres.zip(weights) {
-                        let p = exp(arg(b, l));
-                        a0 += le_f32(c0) * p;
-                        a1 += le_f32(c1) * p;
-                    }
-                } else {
-                    for ((&b, &l), c0) in centres.zip(p0.chunks_exact(4)) {
-                        a0 += le_f32(c0) * exp(arg(b, l));
-                    }
-                }
-                acc = [a0, a1];
-            }
-        }
-        if let Some(o) = out.first_mut() {
-            *o = acc[0];
-        }
-        if let Some(o) = out.get_mut(1) {
-            *o = acc[1];
+            [0.0 + weights.get(0), 0.0 + c1]
+        } else {
+            [0.0; 2]
+        };
+        cache.neg_two_s2 = -(2.0 * self.sigma * self.sigma);
+        cache.distance = self.kernel == RbfKernel::Distance;
+        if lays_flat(n_rows, n_last) {
+            cache.flat = cache.stage(0, weights);
         }
         true
     }
@@ -546,15 +580,6 @@ impl Rbf<'_> {
 /// Whether a cached grid of `rows` x `last` centres is laid out flat once per decision.
 fn lays_flat(rows: usize, last: usize) -> bool {
     last > 0 && rows.saturating_mul(last) <= PASS_CAP
-}
-
-/// The `f32` in a 4-byte chunk (0 for any other length, which `chunks_exact(4)` never gives).
-#[inline(always)]
-fn le_f32(c: &[u8]) -> f32 {
-    match *c {
-        [a, b, c, d] => f32::from_le_bytes([a, b, c, d]),
-        _ => 0.0,
-    }
 }
 
 impl<'a> Poly<'a> {
@@ -1162,13 +1187,12 @@ mod test {
                 assert_eq!(bits(&fast), bits(&slow), "{z:?}");
                 // The per-decision cache, where it applies, gives the same bits too.
                 let mut rows = RbfRows::new();
-                if let (true, Basis::Rbf(r)) = (p.rbf_rows(&z, &mut rows), p.basis()) {
+                if p.rbf_rows(&z, &mut rows) {
                     let mut cached = std::vec![0f32; p.blocks()];
                     let x = z[p.inputs() - 1];
-                    let w = p.weights();
-                    assert!(r.values_rows(&mut rows, x, p.kernel(), w.as_bytes(), &mut cached));
+                    assert!(rows.values(x, p.kernel(), p.weights(), &mut cached));
                     assert_eq!(bits(&cached), bits(&slow), "{z:?}");
-                    cached_checked[usize::from(!rows.flat)] += 1;
+                    cached_checked[usize::from(!rows.is_flat())] += 1;
                 }
             }
         }

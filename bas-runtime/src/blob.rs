@@ -293,7 +293,7 @@ impl<'a> Policy<'a> {
         match &self.body.basis {
             Basis::Rbf(r) if self.rbf_cached() => z
                 .get(..self.inputs.wrapping_sub(1))
-                .is_some_and(|lead| r.rows(lead, cache)),
+                .is_some_and(|lead| r.rows(lead, self.body.weights, self.blocks, cache)),
             _ => false,
         }
     }
@@ -325,18 +325,12 @@ impl<'a> Policy<'a> {
         z: &[f32],
         allowed: u64,
     ) -> (usize, f32) {
-        if let (Some(rows), Basis::Rbf(r)) = (rows, &self.body.basis) {
+        if let Some(rows) = rows {
             let mut values = [0f32; 2];
             let n = self.blocks.min(2);
             let values = values.get_mut(..n).unwrap_or(&mut []);
             let x = z.get(self.inputs.wrapping_sub(1)).copied().unwrap_or(0.0);
-            if r.values_rows(
-                rows,
-                x,
-                self.body.kernel,
-                self.body.weights.as_bytes(),
-                values,
-            ) {
+            if rows.values(x, self.body.kernel, self.body.weights, values) {
                 return crate::basis::argmax(values, allowed);
             }
         }
