@@ -333,6 +333,13 @@ impl RbfRows {
         }
     }
 
+    /// Unprepared: [`Rbf::rows`] declines until [`Rbf::prepare`] runs.
+    pub(crate) fn clear(&mut self) {
+        self.n_rows = 0;
+        self.n_last = 0;
+        self.flat = 0;
+    }
+
     /// Whether the whole grid is laid out in the cells (one pass per query).
     #[cfg(test)]
     pub(crate) fn is_flat(&self) -> bool {
@@ -500,23 +507,61 @@ impl Rbf<'_> {
             .is_some_and(|(rows, last)| lays_flat(rows, last))
     }
 
-    /// Fills `cache` for leading inputs `lead` (all inputs but the last) and the policy's
-    /// `weights` of `blocks` blocks (one or two); `false` (and `cache` unusable) unless
-    /// the grid is [`cacheable`](Self::cacheable).
-    pub(crate) fn rows(
-        &self,
-        lead: &[f32],
-        weights: F32s<'_>,
-        blocks: usize,
-        cache: &mut RbfRows,
-    ) -> bool {
-        cache.n_rows = 0;
-        cache.n_last = 0;
-        cache.flat = 0;
+    /// Lays out in `cache` what every decision of a policy with this grid, `weights` and
+    /// `blocks` blocks (one or two) shares: the grid's shape, the constants, and for a
+    /// grid laid out once per decision each cell's level and weights. `false` (and
+    /// `cache` unusable) unless the grid is [`cacheable`](Self::cacheable).
+    pub(crate) fn prepare(&self, weights: F32s<'_>, blocks: usize, cache: &mut RbfRows) -> bool {
+        cache.clear();
         let Some((n_rows, n_last)) = self.cache_shape() else {
             return false;
         };
         if !(1..=2).contains(&blocks) {
+            return false;
+        }
+        let from = self.centres_levels_before_last();
+        let last = self.levels.sub(from, n_last);
+        for (o, v) in cache.last.iter_mut().zip(last.iter()) {
+            *o = v;
+        }
+        let constant = usize::from(self.constant);
+        let features = n_rows * n_last + constant;
+        cache.n_last = n_last;
+        cache.first = constant;
+        cache.features = features;
+        cache.blocks = blocks;
+        cache.start = if self.constant {
+            let c1 = if blocks > 1 {
+                weights.get(features)
+            } else {
+                0.0
+            };
+            [0.0 + weights.get(0), 0.0 + c1]
+        } else {
+            [0.0; 2]
+        };
+        cache.neg_two_s2 = -(2.0 * self.sigma * self.sigma);
+        cache.distance = self.kernel == RbfKernel::Distance;
+        cache.n_rows = n_rows;
+        if lays_flat(n_rows, n_last) {
+            // Every base is written per decision by `rows`.
+            cache.flat = cache.stage(0, weights);
+        }
+        true
+    }
+
+    /// How many levels the inputs before the last have, together.
+    fn centres_levels_before_last(&self) -> usize {
+        let outer = self.counts().split_last().map_or(&[][..], |(_, o)| o);
+        outer.iter().map(|&c| usize::from(c)).sum()
+    }
+
+    /// Writes into `cache`, [`prepare`](Self::prepare)d for this grid, the share of
+    /// leading inputs `lead` (all inputs but the last) in every centre's distance;
+    /// `false` (and `cache` unusable) if it was not prepared.
+    pub(crate) fn rows(&self, lead: &[f32], cache: &mut RbfRows) -> bool {
+        let (n_rows, n_last) = (cache.n_rows, cache.n_last);
+        if n_rows == 0 {
             return false;
         }
         let outer = self.counts().split_last().map_or(&[][..], |(_, o)| o);
@@ -547,31 +592,13 @@ impl Rbf<'_> {
             }
             n *= c;
         }
-        let last = self.levels.sub(from, n_last);
-        for (o, v) in cache.last.iter_mut().zip(last.iter()) {
-            *o = v;
-        }
-        let constant = usize::from(self.constant);
-        let features = n_rows * n_last + constant;
-        cache.n_rows = n_rows;
-        cache.n_last = n_last;
-        cache.first = constant;
-        cache.features = features;
-        cache.blocks = blocks;
-        cache.start = if self.constant {
-            let c1 = if blocks > 1 {
-                weights.get(features)
-            } else {
-                0.0
-            };
-            [0.0 + weights.get(0), 0.0 + c1]
-        } else {
-            [0.0; 2]
-        };
-        cache.neg_two_s2 = -(2.0 * self.sigma * self.sigma);
-        cache.distance = self.kernel == RbfKernel::Distance;
-        if lays_flat(n_rows, n_last) {
-            cache.flat = cache.stage(0, weights);
+        if cache.flat > 0 {
+            let rows = cache.rows.get(..n_rows).unwrap_or(&[]);
+            for (&r, cells) in rows.iter().zip(cache.cells.chunks_exact_mut(n_last)) {
+                for c in cells {
+                    c[0] = r;
+                }
+            }
         }
         true
     }
@@ -1187,7 +1214,7 @@ mod test {
                 assert_eq!(bits(&fast), bits(&slow), "{z:?}");
                 // The per-decision cache, where it applies, gives the same bits too.
                 let mut rows = RbfRows::new();
-                if p.rbf_rows(&z, &mut rows) {
+                if p.rbf_prepare(&mut rows) && p.rbf_rows(&z, &mut rows) {
                     let mut cached = std::vec![0f32; p.blocks()];
                     let x = z[p.inputs() - 1];
                     assert!(rows.values(x, p.kernel(), p.weights(), &mut cached));

@@ -284,16 +284,30 @@ impl<'a> Policy<'a> {
         }
     }
 
+    /// Prepares `cache` for the per-decision cache of [`rbf_rows`](Self::rbf_rows): what
+    /// all decisions share. `false` unless this policy's decisions go through it
+    /// ([`rbf_cached`](Self::rbf_cached)).
+    pub(crate) fn rbf_prepare(&self, cache: &mut crate::basis::RbfRows) -> bool {
+        match &self.body.basis {
+            Basis::Rbf(r) if self.rbf_cached() => r.prepare(self.body.weights, self.blocks, cache),
+            _ => {
+                // Unprepared, so that `rbf_rows` declines.
+                cache.clear();
+                false
+            }
+        }
+    }
+
     /// The per-decision cache of an RBF policy whose basis inputs, all but the last,
-    /// are the state (the state-only features of a discrete policy, or a search over
-    /// one action variable), with at most two blocks, into `cache`; `false` otherwise. `z`
-    /// holds the normalised state first.
+    /// are the state (a search over one action variable), with at most two blocks, into
+    /// `cache`, which [`rbf_prepare`](Self::rbf_prepare) prepared for this policy;
+    /// `false` otherwise. `z` holds the normalised state first.
     #[inline(never)]
     pub(crate) fn rbf_rows(&self, z: &[f32], cache: &mut crate::basis::RbfRows) -> bool {
         match &self.body.basis {
-            Basis::Rbf(r) if self.rbf_cached() => z
+            Basis::Rbf(r) => z
                 .get(..self.inputs.wrapping_sub(1))
-                .is_some_and(|lead| r.rows(lead, self.body.weights, self.blocks, cache)),
+                .is_some_and(|lead| r.rows(lead, cache)),
             _ => false,
         }
     }

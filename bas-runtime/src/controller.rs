@@ -207,13 +207,15 @@ impl<'a> Controller<'a> {
             ControllerKind::Aam { initial_step, .. } => *initial_step,
             _ => 1.0,
         };
+        let mut rows = RbfRows::new();
+        policy.rbf_prepare(&mut rows);
         Controller {
             policy,
             model,
             query_cost,
             decide_cost,
             aam: AamState::reset(initial),
-            rows: RbfRows::new(),
+            rows,
         }
     }
 
@@ -293,7 +295,7 @@ impl<'a> Controller<'a> {
             budget,
             bound: self.query_cost,
             cost: self.query_cost,
-            start_query: start,
+            start_query: None,
         };
         // A decision whose fixed part already overran gets no queries.
         if budget < self.decide_cost {
@@ -541,25 +543,28 @@ struct Clock {
     /// Bound on one query: the model's cost, raised to the slowest query seen.
     bound: u32,
     cost: u32,
-    start_query: u32,
+    /// When the last query started, if one did.
+    start_query: Option<u32>,
 }
 
 impl Clock {
-    /// Whether one more query fits; records when it starts.
+    /// Whether one more query fits; records when it starts. A query's time is measured
+    /// from its start to the next one's, bookkeeping in between included, so that one
+    /// counter read per query serves both the check and the bound.
     #[inline]
     fn query<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) -> bool {
         let now = counter.now();
-        let spent = now.wrapping_sub(self.start);
-        self.start_query = now;
-        spent.saturating_add(self.bound) <= self.budget
+        if let Some(t) = self.start_query {
+            self.bound = self.bound.max(now.wrapping_sub(t));
+        }
+        self.start_query = Some(now);
+        now.wrapping_sub(self.start).saturating_add(self.bound) <= self.budget
     }
 
-    /// Charges a finished query and widens the bound if it took longer than modelled.
+    /// Charges a finished query.
     #[inline]
     fn done<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) {
         counter.charge(self.cost);
-        let took = counter.now().wrapping_sub(self.start_query);
-        self.bound = self.bound.max(took);
     }
 }
 

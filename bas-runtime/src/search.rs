@@ -13,6 +13,9 @@
 use crate::action::ActionSpace;
 use crate::MAX_ACTIONS;
 
+/// For each action variable `j`, the choices (bits `0..16` of a mask) with bit `j` set.
+const WITH_BIT: [u64; MAX_ACTIONS] = [0xAAAA, 0xCCCC, 0xF0F0, 0xFF00];
+
 /// The state of one binary action search.
 #[derive(Clone, Debug)]
 pub struct Search<'s, 'a> {
@@ -81,29 +84,21 @@ impl<'s, 'a> Search<'s, 'a> {
     /// their decisions must have their bit clear.
     #[inline]
     pub fn allowed(&self, choice: usize) -> bool {
-        choice < self.choices()
-            && self
-                .spaces
-                .iter()
-                .enumerate()
-                .all(|(j, s)| self.step < s.bits() || choice & (1 << j) == 0)
+        choice < 64 && self.allowed_mask() >> choice & 1 == 1
     }
 
     /// The allowed choices as a bit mask (bit `c` set when [`allowed`](Self::allowed)`(c)`),
     /// as [`argmax`](crate::basis::argmax) takes them.
     #[inline]
     pub fn allowed_mask(&self) -> u64 {
-        // Variables whose decisions are all made; a choice may not set their bits. At
-        // most 2^MAX_ACTIONS = 16 choices, so every shift is in range.
-        let finished = self
-            .spaces
+        // All 2^n choices (at most 2^MAX_ACTIONS = 16), less those that set the bit of a
+        // variable whose decisions are all made.
+        let all = (1u64 << self.choices()) - 1;
+        self.spaces
             .iter()
-            .enumerate()
-            .filter(|(_, s)| self.step >= s.bits())
-            .fold(0usize, |m, (j, _)| m | 1 << j);
-        (0..self.choices())
-            .filter(|&c| c & finished == 0)
-            .fold(0u64, |m, c| m | 1 << (c & 63))
+            .zip(WITH_BIT)
+            .filter(|(s, _)| self.step >= s.bits())
+            .fold(all, |m, (_, with)| m & !with)
     }
 
     /// Takes decision `choice` and moves to the next point. Does nothing once done or for
