@@ -582,11 +582,10 @@ impl Rbf<'_> {
             from += c;
             for i in (0..n).rev() {
                 let r = cache.rows.get(i).copied().unwrap_or(0.0);
-                let Some(out) = cache.rows.get_mut(i * c..i * c + c) else {
-                    return false;
-                };
-                for (j, o) in out.iter_mut().enumerate().rev() {
-                    let d = x - input.get(j);
+                // Row i becomes rows i c .. i c + c (row 0 is read before it is written).
+                let out = cache.rows.iter_mut().skip(i * c).take(c);
+                for (o, l) in out.zip(input.iter()) {
+                    let d = x - l;
                     *o = r + d * d;
                 }
             }

@@ -14,7 +14,7 @@ use crate::action::ActionSpace;
 use crate::MAX_ACTIONS;
 
 /// For each action variable `j`, the choices (bits `0..16` of a mask) with bit `j` set.
-const WITH_BIT: [u64; MAX_ACTIONS] = [0xAAAA, 0xCCCC, 0xF0F0, 0xFF00];
+const WITH_BIT: [u16; MAX_ACTIONS] = [0xAAAA, 0xCCCC, 0xF0F0, 0xFF00];
 
 /// The state of one binary action search.
 #[derive(Clone, Debug)]
@@ -23,6 +23,9 @@ pub struct Search<'s, 'a> {
     points: [u32; MAX_ACTIONS],
     step: u8,
     steps: u8,
+    /// The allowed choices at this step (see [`allowed_mask`](Self::allowed_mask)), kept
+    /// because a query asks for them twice (the argmax, then `apply`).
+    allowed: u16,
 }
 
 impl<'s, 'a> Search<'s, 'a> {
@@ -34,12 +37,15 @@ impl<'s, 'a> Search<'s, 'a> {
             *p = s.centre();
         }
         let steps = spaces.iter().map(|s| s.bits()).max().unwrap_or(0);
-        Search {
+        let mut search = Search {
             spaces,
             points,
             step: 0,
             steps,
-        }
+            allowed: 0,
+        };
+        search.allowed = search.allowed_at_step();
+        search
     }
 
     /// Number of decisions the whole search makes: the largest resolution in bits.
@@ -84,16 +90,20 @@ impl<'s, 'a> Search<'s, 'a> {
     /// their decisions must have their bit clear.
     #[inline]
     pub fn allowed(&self, choice: usize) -> bool {
-        choice < 64 && self.allowed_mask() >> choice & 1 == 1
+        choice < 16 && u32::from(self.allowed) >> choice & 1 == 1
     }
 
     /// The allowed choices as a bit mask (bit `c` set when [`allowed`](Self::allowed)`(c)`),
     /// as [`argmax`](crate::basis::argmax) takes them.
     #[inline]
     pub fn allowed_mask(&self) -> u64 {
-        // All 2^n choices (at most 2^MAX_ACTIONS = 16), less those that set the bit of a
-        // variable whose decisions are all made.
-        let all = (1u64 << self.choices()) - 1;
+        u64::from(self.allowed)
+    }
+
+    /// All 2^n choices (at most 2^MAX_ACTIONS = 16), less those that set the bit of a
+    /// variable whose decisions are all made.
+    fn allowed_at_step(&self) -> u16 {
+        let all = u16::MAX >> (16 - self.choices().min(16));
         self.spaces
             .iter()
             .zip(WITH_BIT)
@@ -119,6 +129,7 @@ impl<'s, 'a> Search<'s, 'a> {
             };
         }
         self.step += 1;
+        self.allowed = self.allowed_at_step();
     }
 
     /// The choice that walks toward grid indices `targets` (one per variable, `0..2^N`),

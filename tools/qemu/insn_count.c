@@ -15,7 +15,8 @@
  *
  * Arguments: addr=<hex address of bas_mark, Thumb bit ignored>, out=<file>, and
  * optionally prof=<file>: executions of every instruction address below 4 MiB over the
- * whole run, `<hex address> <count>` per line (for finding where the time goes).
+ * whole run, `<hex address> <count>` per line (for finding where the time goes), or with
+ * marked=1 only inside the marked intervals (slower: a callback per instruction).
  *
  * Build: cc -shared -fPIC -O2 -o insn_count.so insn_count.c
  * Use:   qemu-system-arm ... -plugin ./insn_count.so,addr=0x...,out=counts.txt
@@ -67,6 +68,16 @@ static char out_path[4096] = "insn_count.txt";
 #define PROF_LIMIT 0x400000u
 static uint64_t *prof;
 static char prof_path[4096];
+/* With marked=1 the profile counts only instructions inside marked intervals. */
+static bool prof_marked;
+
+static void on_prof(unsigned int vcpu, void *udata)
+{
+    (void)vcpu;
+    if (n_marks % 2 == 1) {
+        ++*(uint64_t *)udata;
+    }
+}
 
 static void on_mark(unsigned int vcpu, void *udata)
 {
@@ -98,7 +109,10 @@ static void on_translate(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
         qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64,
                                                    &count, 1);
         uint64_t pc = qemu_plugin_insn_vaddr(insn);
-        if (prof && pc < PROF_LIMIT) {
+        if (prof && pc < PROF_LIMIT && prof_marked) {
+            qemu_plugin_register_vcpu_insn_exec_cb(insn, on_prof, QEMU_PLUGIN_CB_NO_REGS,
+                                                   &prof[pc / 2]);
+        } else if (prof && pc < PROF_LIMIT) {
             qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64,
                                                        &prof[pc / 2], 1);
         }
@@ -151,6 +165,8 @@ PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *in
             if (!prof) {
                 return 1;
             }
+        } else if (strcmp(argv[i], "marked=1") == 0) {
+            prof_marked = true;
         } else {
             fprintf(stderr, "insn_count: unknown argument %s\n", argv[i]);
             return 1;

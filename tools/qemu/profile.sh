@@ -4,6 +4,7 @@
 # the executions per function symbol (whole run, all blobs).
 #   tools/qemu/profile.sh [top-N]          # table of the top functions
 #   PROF_ANNOTATE=<symbol-substring> tools/qemu/profile.sh   # also per-instruction counts
+#   PROF_MARKED=1 tools/qemu/profile.sh    # only inside the measured decisions
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 ELF="$ROOT/firmware/target/thumbv7em-none-eabihf/release/bas-firmware"
@@ -13,7 +14,7 @@ OUT=$(mktemp -d)
 MARK=$(llvm-nm "$ELF" | awk '$3=="bas_mark"{print $1}')
 timeout 300 qemu-system-arm -M mps2-an386 -nographic -monitor none -serial none \
     -semihosting-config enable=on,target=native -kernel "$ELF" \
-    -plugin "$SO,addr=0x$MARK,out=$OUT/counts.txt,prof=$OUT/prof.txt" >/dev/null
+    -plugin "$SO,addr=0x$MARK,out=$OUT/counts.txt,prof=$OUT/prof.txt${PROF_MARKED:+,marked=1}" >/dev/null
 llvm-nm --print-size --size-sort -C "$ELF" | awk 'NF>=4 && ($3=="T"||$3=="t"){print}' >"$OUT/syms.txt"
 ELF_PATH="$ELF" python3 - "$OUT" "${1:-25}" <<'PY'
 import sys, bisect, os, subprocess
