@@ -395,18 +395,23 @@ impl RbfRows {
         weights: F32s<'_>,
         out: &mut [f32],
     ) -> bool {
-        match kernel {
-            MathKernel::Exact => self.values_with(x, weights, out, exp_exact, |x, o| {
-                MathKernel::Exact.exp_slice(x, o)
-            }),
-            MathKernel::Fast => self.values_with(x, weights, out, exp_fast, |x, o| {
-                MathKernel::Fast.exp_slice(x, o)
-            }),
+        // One loop per kernel pair, so that no centre tests which kernel it has.
+        let exact = |x: &[f32], o: &mut [f32]| MathKernel::Exact.exp_slice(x, o);
+        let fast = |x: &[f32], o: &mut [f32]| MathKernel::Fast.exp_slice(x, o);
+        match (kernel, self.distance) {
+            (MathKernel::Exact, true) => {
+                self.values_with::<true>(x, weights, out, exp_exact, exact)
+            }
+            (MathKernel::Exact, false) => {
+                self.values_with::<false>(x, weights, out, exp_exact, exact)
+            }
+            (MathKernel::Fast, true) => self.values_with::<true>(x, weights, out, exp_fast, fast),
+            (MathKernel::Fast, false) => self.values_with::<false>(x, weights, out, exp_fast, fast),
         }
     }
 
     #[inline(always)]
-    fn values_with(
+    fn values_with<const DISTANCE: bool>(
         &mut self,
         x: f32,
         weights: F32s<'_>,
@@ -420,11 +425,10 @@ impl RbfRows {
         // LinearValues's arithmetic: each block's sum from 0.0, in feature order.
         let mut acc = self.start;
         let neg_two_s2 = self.neg_two_s2;
-        let distance = self.distance;
         let arg = |base: f32, level: f32| {
             let d = x - level;
             let r2 = base + d * d;
-            let r = if distance { crate::math::sqrt(r2) } else { r2 };
+            let r = if DISTANCE { crate::math::sqrt(r2) } else { r2 };
             r / neg_two_s2
         };
         let (step, passes) = if self.flat > 0 {
