@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::le::{F32s, U32s};
-use crate::math::{exp_exact, exp_fast, MathKernel};
+use crate::math::{exp_exact, exp_fast_nonpositive, MathKernel};
 use crate::seq::Bounded;
 use crate::Error;
 
@@ -405,8 +405,13 @@ impl RbfRows {
             (MathKernel::Exact, false) => {
                 self.values_with::<false>(x, weights, out, exp_exact, exact)
             }
-            (MathKernel::Fast, true) => self.values_with::<true>(x, weights, out, exp_fast, fast),
-            (MathKernel::Fast, false) => self.values_with::<false>(x, weights, out, exp_fast, fast),
+            // The argument `r / -(2 sigma^2)` is never positive.
+            (MathKernel::Fast, true) => {
+                self.values_with::<true>(x, weights, out, exp_fast_nonpositive, fast)
+            }
+            (MathKernel::Fast, false) => {
+                self.values_with::<false>(x, weights, out, exp_fast_nonpositive, fast)
+            }
         }
     }
 

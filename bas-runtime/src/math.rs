@@ -262,6 +262,22 @@ pub fn exp_fast(x: f32) -> f32 {
     // Written so that NaN takes the lower clamp.
     let t = if t > -125.0 { t } else { -125.0 };
     let t = if t < 127.0 { t } else { 127.0 };
+    exp2_fast_clamped(t)
+}
+
+/// [`exp_fast`] of an `x` that is `<= 0` or NaN, as every radial function's argument is,
+/// bit for bit: the upper clamp, which such an `x` never reaches, is left out (test
+/// `exp_fast_nonpositive_is_exp_fast`).
+#[inline]
+pub(crate) fn exp_fast_nonpositive(x: f32) -> f32 {
+    let t = x * LOG2_E;
+    let t = if t > -125.0 { t } else { -125.0 };
+    exp2_fast_clamped(t)
+}
+
+/// `2^t` for `t` in `[-125, 127]`, the body of [`exp_fast`].
+#[inline(always)]
+fn exp2_fast_clamped(t: f32) -> f32 {
     let r = t + ROUND;
     // Same binade as ROUND, so the bit difference is the integer k, and r - ROUND is exact.
     let k = r.to_bits() as i32 - ROUND.to_bits() as i32;
@@ -390,6 +406,35 @@ mod test {
     #[ignore = "every f32: about a minute; run with --ignored after touching exp_exact_slice"]
     fn exp_exact_slice_is_exp_exact() {
         check_slice(1);
+    }
+
+    #[test]
+    fn exp_fast_nonpositive_is_exp_fast() {
+        // Every non-positive f32 from -0 down to -inf, a stride through the rest, and NaN.
+        let mut bits = 0x8000_0000u32;
+        while bits <= 0xff80_0000 {
+            let x = f32::from_bits(bits);
+            assert_eq!(
+                exp_fast_nonpositive(x).to_bits(),
+                exp_fast(x).to_bits(),
+                "{x:e}"
+            );
+            bits = bits.saturating_add(97);
+        }
+        for x in [
+            0.0,
+            -0.0,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            -f32::MIN_POSITIVE,
+            -1.0e-45,
+        ] {
+            assert_eq!(
+                exp_fast_nonpositive(x).to_bits(),
+                exp_fast(x).to_bits(),
+                "{x:e}"
+            );
+        }
     }
 
     #[test]
