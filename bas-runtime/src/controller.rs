@@ -334,36 +334,29 @@ impl<'a> Controller<'a> {
         let Controller {
             policy: p, rows, ..
         } = self;
-        let mut rows = p.rbf_rows(z, rows).then_some(rows);
         let sd = p.state_dim();
-        // Only the policy's action variables: the rest of `a` is padding.
-        let na = p.actions().len();
-        let mut search = Search::new(p.actions());
-        let mut a = [0f32; MAX_ACTIONS];
-        let mut queries = 0;
-        let mut truncated = false;
-        while !search.done() {
-            if !clock.query(counter) {
-                truncated = true;
-                break;
-            }
-            search.values(&mut a);
-            p.normalise_from(
-                sd,
-                a.get(..na).unwrap_or(&[]),
-                z.get_mut(sd..).unwrap_or(&mut []),
-            );
-            let (choice, _) = p.greedy_rows(rows.as_deref_mut(), z, search.allowed_mask());
-            search.apply(choice);
-            queries += 1;
-            clock.done(counter);
-        }
-        search.values(&mut a);
-        Decision {
-            action: action_of(&a, p.actions().len()),
-            bits: search.step(),
-            queries,
-            truncated,
+        if p.rbf_rows(z, rows) {
+            // Through the cache (one action variable, one or two blocks): the choice is
+            // argmax over (decrease, increase), ties to decrease.
+            let (o, s) = p.normalisation(sd);
+            let (kernel, w) = (p.kernel(), p.weights());
+            let mut v = [0f32; 2];
+            walk(p.actions(), clock, counter, |a, _| {
+                let x = (a[0] - o) / s;
+                rows.values(x, kernel, w, &mut v);
+                usize::from(v[1] > v[0])
+            })
+        } else {
+            // Only the policy's action variables: the rest of `a` is padding.
+            let na = p.actions().len();
+            walk(p.actions(), clock, counter, |a, allowed| {
+                p.normalise_from(
+                    sd,
+                    a.get(..na).unwrap_or(&[]),
+                    z.get_mut(sd..).unwrap_or(&mut []),
+                );
+                p.greedy(z, allowed).0
+            })
         }
     }
 
@@ -565,6 +558,39 @@ impl Clock {
     #[inline]
     fn done<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) {
         counter.charge(self.cost);
+    }
+}
+
+/// Algorithm 2's walk over `spaces`, one query per step while the budget allows:
+/// `choose(point, allowed)` is the decision at the current search point (the action
+/// values, padded to [`MAX_ACTIONS`]) among the allowed choices.
+#[inline(always)]
+fn walk<C: CycleCounter + ?Sized>(
+    spaces: &[ActionSpace<'_>],
+    clock: &mut Clock,
+    counter: &mut C,
+    mut choose: impl FnMut(&[f32; MAX_ACTIONS], u64) -> usize,
+) -> Decision {
+    let mut search = Search::new(spaces);
+    let mut a = [0f32; MAX_ACTIONS];
+    let mut queries = 0;
+    let mut truncated = false;
+    while !search.done() {
+        if !clock.query(counter) {
+            truncated = true;
+            break;
+        }
+        search.values(&mut a);
+        search.apply(choose(&a, search.allowed_mask()));
+        queries += 1;
+        clock.done(counter);
+    }
+    search.values(&mut a);
+    Decision {
+        action: action_of(&a, spaces.len()),
+        bits: search.step(),
+        queries,
+        truncated,
     }
 }
 
