@@ -39,6 +39,43 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     CRC.checksum(bytes)
 }
 
+/// `postcard::take_from_bytes` through [`OutOfLine`]: the same decoding, one copy of the
+/// byte reader instead of one inlined at every field.
+fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> postcard::Result<(T, &'a [u8])> {
+    let mut de =
+        postcard::Deserializer::from_flavor(OutOfLine(postcard::de_flavors::Slice::new(bytes)));
+    let t = T::deserialize(&mut de)?;
+    Ok((t, de.finalize()?))
+}
+
+/// postcard's slice flavor with its two readers kept out of line. Loading is cold code
+/// (once per policy); postcard inlines `pop` and `try_take_n`, with the varint loops
+/// around them, into every field of every blob type, which costs flash and buys nothing.
+struct OutOfLine<'de>(postcard::de_flavors::Slice<'de>);
+
+impl<'de> postcard::de_flavors::Flavor<'de> for OutOfLine<'de> {
+    type Remainder = &'de [u8];
+    type Source = &'de [u8];
+
+    #[inline(never)]
+    fn pop(&mut self) -> postcard::Result<u8> {
+        self.0.pop()
+    }
+
+    fn size_hint(&self) -> Option<usize> {
+        self.0.size_hint()
+    }
+
+    #[inline(never)]
+    fn try_take_n(&mut self, ct: usize) -> postcard::Result<&'de [u8]> {
+        self.0.try_take_n(ct)
+    }
+
+    fn finalize(self) -> postcard::Result<&'de [u8]> {
+        self.0.finalize()
+    }
+}
+
 /// Everything a blob holds, in encoding order.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub(crate) struct Body<'a> {
@@ -88,7 +125,7 @@ impl<'a> Policy<'a> {
         }
         // The version is read before the checksum so that a blob from a newer writer
         // says so instead of "corrupted".
-        let (head, _) = postcard::take_from_bytes::<([u8; 4], u16)>(bytes)?;
+        let (head, _) = decode::<([u8; 4], u16)>(bytes)?;
         if head.1 != FORMAT_VERSION {
             return Err(Error::UnsupportedVersion);
         }
@@ -101,7 +138,7 @@ impl<'a> Policy<'a> {
         if crc32(content) != stored {
             return Err(Error::Checksum);
         }
-        let (body, rest) = postcard::take_from_bytes::<Body<'a>>(content)?;
+        let (body, rest) = decode::<Body<'a>>(content)?;
         if !rest.is_empty() {
             return Err(Error::TrailingBytes);
         }
