@@ -35,8 +35,25 @@ const CRC: crc::Crc<u32, crc::NoTable> = crc::Crc::<u32, crc::NoTable>::new(&crc
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// The CRC-32 used by the blob trailer.
+#[cfg(not(target_os = "none"))]
 pub fn crc32(bytes: &[u8]) -> u32 {
     CRC.checksum(bytes)
+}
+
+/// The CRC-32 used by the blob trailer. On bare metal one byte at a time through a
+/// function that is not inlined: the crate's bitwise loop, unrolled four bytes at a time
+/// by the optimiser, is about 880 bytes of flash for code that runs once per load.
+#[cfg(target_os = "none")]
+pub fn crc32(bytes: &[u8]) -> u32 {
+    #[inline(never)]
+    fn byte(digest: &mut crc::Digest<'_, u32, crc::NoTable>, b: &u8) {
+        digest.update(core::slice::from_ref(b));
+    }
+    let mut digest = CRC.digest();
+    for b in bytes {
+        byte(&mut digest, b);
+    }
+    digest.finalize()
 }
 
 /// `postcard::take_from_bytes` through [`OutOfLine`]: the same decoding, one copy of the
