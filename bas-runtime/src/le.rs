@@ -60,6 +60,10 @@ impl<T> Default for Le<'_, T> {
 
 impl<'a> Le<'a, f32> {
     /// Wraps raw bytes, checking that they hold whole, finite `f32`s.
+    ///
+    /// Not inlined: loading calls it for every array of numbers, and one copy of the
+    /// finiteness loop is enough for code that runs once per policy.
+    #[inline(never)]
     pub fn new_checked(bytes: &'a [u8]) -> Result<Self, Error> {
         let view = Self::whole(bytes)?;
         if view.iter().all(f32::is_finite) {
