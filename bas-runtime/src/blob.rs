@@ -401,7 +401,12 @@ impl<'a> Policy<'a> {
     fn greedy_in<const N: usize>(&self, z: &[f32], allowed: u64) -> (usize, f32) {
         let mut values = [0f32; N];
         let n = self.blocks.min(N);
-        let values = values.get_mut(..n).unwrap_or(&mut []);
+        self.greedy_into(z, allowed, values.get_mut(..n).unwrap_or(&mut []))
+    }
+
+    /// The body of [`greedy_in`](Self::greedy_in), shared by both array sizes.
+    #[inline(never)]
+    fn greedy_into(&self, z: &[f32], allowed: u64, values: &mut [f32]) -> (usize, f32) {
         self.block_values(z, values);
         crate::basis::argmax(values, allowed)
     }
