@@ -155,7 +155,7 @@ impl<'a> Rbf<'a> {
 
     fn check(&self) -> Result<(), Error> {
         let counts = self.counts();
-        if counts.is_empty() || counts.contains(&0) {
+        if counts.is_empty() || counts.iter().any(|&c| c == 0) {
             return Err(Error::RbfGrid);
         }
         if !(self.sigma.is_finite() && self.sigma > 0.0) {
