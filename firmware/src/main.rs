@@ -224,7 +224,7 @@ fn run_entry(bi: usize, e: &Entry, clock: &mut Counter, mark: &mut u32) -> Resul
             return Ok(0);
         }
         Err(err) => {
-            out!("E load {}: {err}", e.name);
+            out!("E load {}: {err:?}", e.name);
             return Err(());
         }
     };
@@ -244,7 +244,7 @@ fn run_entry(bi: usize, e: &Entry, clock: &mut Counter, mark: &mut u32) -> Resul
     for (si, state) in e.states.chunks_exact(e.dim).enumerate() {
         let (d, stack) = measured(&mut ctl, state, clock, *mark);
         *mark += 2;
-        let d = d.map_err(|err| out!("E decide {} state {si}: {err}", e.name))?;
+        let d = d.map_err(|err| out!("E decide {} state {si}: {err:?}", e.name))?;
         print_decision(bi, si, "u", &d);
         peak = peak.max(stack);
         let budget = ctl.budget_for(3);
@@ -254,7 +254,7 @@ fn run_entry(bi: usize, e: &Entry, clock: &mut Counter, mark: &mut u32) -> Resul
             budget,
             &mut Counter::Sim(SimCounter::new()),
         )
-        .map_err(|err| out!("E decide {} state {si} (budget): {err}", e.name))?;
+        .map_err(|err| out!("E decide {} state {si} (budget): {err:?}", e.name))?;
         print_decision(bi, si, "b3", &d);
         n += 2;
     }
