@@ -153,6 +153,8 @@ impl<'a> Rbf<'a> {
             .fold(1usize, |p, &c| p.saturating_mul(c as usize))
     }
 
+    // `contains` on bytes links a 188-byte memchr for this one cold test.
+    #[allow(clippy::manual_contains)]
     fn check(&self) -> Result<(), Error> {
         let counts = self.counts();
         if counts.is_empty() || counts.iter().any(|&c| c == 0) {
