@@ -83,9 +83,21 @@ impl<'de> postcard::de_flavors::Flavor<'de> for OutOfLine<'de> {
         self.0.size_hint()
     }
 
-    #[inline(never)]
+    // The re-slice to `ct` is inlined so that the optimiser still sees the length
+    // (postcard copies fixed-size reads, `f32`, out of the slice; without it that copy
+    // keeps a length-mismatch panic path, which tools/panic-check rejects).
+    #[inline]
     fn try_take_n(&mut self, ct: usize) -> postcard::Result<&'de [u8]> {
-        self.0.try_take_n(ct)
+        #[inline(never)]
+        fn take<'de>(
+            s: &mut postcard::de_flavors::Slice<'de>,
+            ct: usize,
+        ) -> postcard::Result<&'de [u8]> {
+            s.try_take_n(ct)
+        }
+        take(&mut self.0, ct)?
+            .get(..ct)
+            .ok_or(postcard::Error::DeserializeUnexpectedEnd)
     }
 
     fn finalize(self) -> postcard::Result<&'de [u8]> {
