@@ -153,9 +153,11 @@ impl<'a> Rbf<'a> {
             .fold(1usize, |p, &c| p.saturating_mul(c as usize))
     }
 
+    // `contains` on bytes links a 188-byte memchr for this one cold test.
+    #[allow(clippy::manual_contains)]
     fn check(&self) -> Result<(), Error> {
         let counts = self.counts();
-        if counts.is_empty() || counts.contains(&0) {
+        if counts.is_empty() || counts.iter().any(|&c| c == 0) {
             return Err(Error::RbfGrid);
         }
         if !(self.sigma.is_finite() && self.sigma > 0.0) {
