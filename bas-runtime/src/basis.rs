@@ -1075,12 +1075,14 @@ pub const ANY_BLOCK: u64 = u64::MAX;
 pub fn argmax(values: &[f32], allowed: u64) -> (usize, f32) {
     let mut best = (0usize, f32::NEG_INFINITY);
     let mut found = false;
-    for (b, &v) in values.iter().enumerate() {
-        let ok = b < 64 && (allowed >> (b & 63)) & 1 == 1;
-        if ok && (!found || v > best.1) {
+    // Block b is allowed when bit b is set; blocks past 64 never are.
+    let mut mask = allowed;
+    for (b, &v) in values.iter().enumerate().take(64) {
+        if mask & 1 == 1 && (!found || v > best.1) {
             best = (b, v);
             found = true;
         }
+        mask >>= 1;
     }
     best
 }

@@ -396,27 +396,6 @@ impl<'a> Policy<'a> {
         }
     }
 
-    /// [`greedy`](Self::greedy) with the per-decision cache of [`rbf_rows`](Self::rbf_rows)
-    /// when there is one: the same result, bit for bit.
-    #[inline]
-    pub(crate) fn greedy_rows(
-        &self,
-        rows: Option<&mut crate::basis::RbfRows>,
-        z: &[f32],
-        allowed: u64,
-    ) -> (usize, f32) {
-        if let Some(rows) = rows {
-            let mut values = [0f32; 2];
-            let n = self.blocks.min(2);
-            let values = values.get_mut(..n).unwrap_or(&mut []);
-            let x = z.get(self.inputs.wrapping_sub(1)).copied().unwrap_or(0.0);
-            if rows.values(x, self.body.kernel, self.body.weights, values) {
-                return crate::basis::argmax(values, allowed);
-            }
-        }
-        self.greedy(z, allowed)
-    }
-
     #[inline(never)]
     fn greedy_in<const N: usize>(&self, z: &[f32], allowed: u64) -> (usize, f32) {
         let mut values = [0f32; N];

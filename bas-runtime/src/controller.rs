@@ -334,30 +334,10 @@ impl<'a> Controller<'a> {
         let Controller {
             policy: p, rows, ..
         } = self;
-        let sd = p.state_dim();
-        if p.rbf_rows(z, rows) {
-            // Through the cache (one action variable, one or two blocks): the choice is
-            // argmax over (decrease, increase), ties to decrease.
-            let (o, s) = p.normalisation(sd);
-            let (kernel, w) = (p.kernel(), p.weights());
-            let mut v = [0f32; 2];
-            walk(p.actions(), clock, counter, |a, _| {
-                let x = (a[0] - o) / s;
-                rows.values(x, kernel, w, &mut v);
-                usize::from(v[1] > v[0])
-            })
-        } else {
-            // Only the policy's action variables: the rest of `a` is padding.
-            let na = p.actions().len();
-            walk(p.actions(), clock, counter, |a, allowed| {
-                p.normalise_from(
-                    sd,
-                    a.get(..na).unwrap_or(&[]),
-                    z.get_mut(sd..).unwrap_or(&mut []),
-                );
-                p.greedy(z, allowed).0
-            })
-        }
+        let mut query = Query::new(p, rows, z);
+        walk(p.actions(), clock, counter, |a, allowed| {
+            query.greedy(p, a, allowed).0
+        })
     }
 
     // Not inlined: each controller's locals take stack only while it runs.
@@ -402,9 +382,7 @@ impl<'a> Controller<'a> {
         let Controller {
             policy: p, rows, ..
         } = self;
-        let mut rows = p.rbf_rows(z, rows).then_some(rows);
-        let sd = p.state_dim();
-        let na = p.actions().len();
+        let mut query = Query::new(p, rows, z);
         let spaces = p.actions();
         let total = ControllerKind::candidates(per_dim, spaces.len());
         // Loading guarantees per_dim >= 2; `max` lets the compiler see no division by zero.
@@ -422,12 +400,7 @@ impl<'a> Controller<'a> {
                 rest /= pd;
                 *v = s.value_of(k, pd - 1);
             }
-            p.normalise_from(
-                sd,
-                a.get(..na).unwrap_or(&[]),
-                z.get_mut(sd..).unwrap_or(&mut []),
-            );
-            let (_, v) = p.greedy_rows(rows.as_deref_mut(), z, crate::basis::ANY_BLOCK);
+            let (_, v) = query.greedy(p, &a, crate::basis::ANY_BLOCK);
             if best.is_none_or(|(_, b)| v > b) {
                 best = Some((a, v));
             }
@@ -591,6 +564,64 @@ fn walk<C: CycleCounter + ?Sized>(
         bits: search.step(),
         queries,
         truncated,
+    }
+}
+
+/// How a controller asks the policy about action points during one decision, with the
+/// state already normalised into `z`.
+enum Query<'c> {
+    /// Through the per-decision RBF cache (one action variable, one or two blocks): the
+    /// action's normalisation `(offset, scale)`.
+    Cached {
+        rows: &'c mut RbfRows,
+        offset: f32,
+        scale: f32,
+    },
+    /// The action variables normalised into `z` after the state, then the basis.
+    General { z: &'c mut [f32; MAX_INPUTS] },
+}
+
+impl<'c> Query<'c> {
+    fn new(p: &Policy<'_>, rows: &'c mut RbfRows, z: &'c mut [f32; MAX_INPUTS]) -> Self {
+        if p.rbf_rows(z, rows) {
+            let (offset, scale) = p.normalisation(p.state_dim());
+            Query::Cached {
+                rows,
+                offset,
+                scale,
+            }
+        } else {
+            Query::General { z }
+        }
+    }
+
+    /// [`Policy::greedy`] at action point `a` (padded to [`MAX_ACTIONS`]): the same
+    /// result, bit for bit, through the cache when there is one.
+    #[inline(never)]
+    fn greedy(&mut self, p: &Policy<'_>, a: &[f32; MAX_ACTIONS], allowed: u64) -> (usize, f32) {
+        match self {
+            Query::Cached {
+                rows,
+                offset,
+                scale,
+            } => {
+                let x = (a[0] - *offset) / *scale;
+                let mut v = [0f32; 2];
+                let v = v.get_mut(..p.blocks().min(2)).unwrap_or(&mut []);
+                rows.values(x, p.kernel(), p.weights(), v);
+                crate::basis::argmax(v, allowed)
+            }
+            Query::General { z } => {
+                let sd = p.state_dim();
+                let na = p.actions().len();
+                p.normalise_from(
+                    sd,
+                    a.get(..na).unwrap_or(&[]),
+                    z.get_mut(sd..).unwrap_or(&mut []),
+                );
+                p.greedy(&z[..], allowed)
+            }
+        }
     }
 }
 
