@@ -604,7 +604,8 @@ impl Rbf<'_> {
         }
         if cache.flat > 0 {
             let rows = cache.rows.get(..n_rows).unwrap_or(&[]);
-            for (&r, cells) in rows.iter().zip(cache.cells.chunks_exact_mut(n_last)) {
+            // `max(1)`: a laid-out grid has levels; chunks of 0 would panic.
+            for (&r, cells) in rows.iter().zip(cache.cells.chunks_exact_mut(n_last.max(1))) {
                 for c in cells {
                     c[0] = r;
                 }
