@@ -597,7 +597,7 @@ impl<'c> Query<'c> {
 
     /// [`Policy::greedy`] at action point `a` (padded to [`MAX_ACTIONS`]): the same
     /// result, bit for bit, through the cache when there is one.
-    #[inline(never)]
+    #[inline(always)]
     fn greedy(&mut self, p: &Policy<'_>, a: &[f32; MAX_ACTIONS], allowed: u64) -> (usize, f32) {
         match self {
             Query::Cached {
