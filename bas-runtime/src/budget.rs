@@ -101,14 +101,14 @@ impl CostModel {
     ///
     /// Origin: exact instruction counts of every decision of the blobs of
     /// `firmware/blobs` under QEMU 7.2 (`mps2-an386`, plugin `tools/qemu/insn_count.c`,
-    /// `tools/qemu/bench.sh`), after the flat per-decision RBF cache of this version.
-    /// Fitted by `tools/qemu/costfit/costfit.py`: non-negative weighted least squares on
-    /// each blob's *slowest* decision (relative error, the `pendulum-bas*` blobs weighted
-    /// 3x), with the weight of any under-predicted blob raised until none is, then scaled
-    /// so that every `budget_for(full)` is at least the slowest decision measured. Result:
-    /// the pendulum BAS blobs are predicted 3% to 6% above their measured mean, every blob
-    /// at or above its maximum (up to 21% above for the 3-action discrete policy, whose
-    /// shape the model's terms fit least). Only the combinations the blobs vary are
+    /// `tools/qemu/bench.sh`), with the per-policy RBF cells of this version. Fitted by
+    /// `tools/qemu/costfit/costfit.py`: non-negative weighted least squares on each
+    /// blob's *slowest* decision (relative error, the `pendulum-bas*` blobs weighted 3x),
+    /// with the weight of any under-predicted blob raised until none is, then scaled so
+    /// that every `budget_for(full)` is at least the slowest decision measured. Result:
+    /// the pendulum BAS blobs are predicted 4% to 7% above their measured mean, every blob
+    /// at or above its maximum (up to 45% above for the AAM policy, whose one query the
+    /// model's terms fit least). Only the combinations the blobs vary are
     /// determined: the fixed per-decision part (`decide`, `per_input`: the state checks,
     /// normalisation and the RBF cache) and the fixed per-query part (`query`,
     /// `per_action`, `per_block`; every BAS blob has one action and two blocks) are each
@@ -116,19 +116,19 @@ impl CostModel {
     /// the loop besides the radial function. Refit after any change to the decision path
     /// (BENCHMARKS.md, "Cost model").
     pub const CORTEX_M4F: CostModel = CostModel {
-        decide: 748,
-        per_input: 343,
+        decide: 646,
+        per_input: 161,
         query: 0,
-        per_centre_input: 19,
-        exp_exact: 46,
-        exp_fast: 27,
-        sqrt_exact: 1,
-        sqrt_fast: 3,
-        per_term_factor: 16,
-        per_weight: 5,
+        per_centre_input: 42,
+        exp_exact: 34,
+        exp_fast: 15,
+        sqrt_exact: 3,
+        sqrt_fast: 7,
+        per_term_factor: 21,
+        per_weight: 3,
         per_tree_node: 19,
         per_block: 0,
-        per_action: 216,
+        per_action: 366,
     };
 }
 

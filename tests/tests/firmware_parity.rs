@@ -150,6 +150,12 @@ fn ready(test: &str) -> bool {
 
 /// Builds the firmware (release) and returns the ELF's path.
 fn build_firmware(features: &[&str]) -> PathBuf {
+    build_firmware_with(true, features)
+}
+
+/// The firmware with or without its default features (every kind of the runtime), plus
+/// `features`.
+fn build_firmware_with(default_features: bool, features: &[&str]) -> PathBuf {
     let dir = firmware_dir();
     let target_dir = dir.join("target");
     let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
@@ -160,11 +166,22 @@ fn build_firmware(features: &[&str]) -> PathBuf {
         .env_remove("CARGO_BUILD_TARGET")
         .env_remove("CARGO_BUILD_RUSTFLAGS");
     // Features build into a directory of their own, so the builds do not evict each other.
-    let target_dir = if features.is_empty() {
+    let mut name = features.join("-").replace('/', "_");
+    if !default_features {
+        cmd.arg("--no-default-features");
+        name = if name.is_empty() {
+            "minimal".into()
+        } else {
+            format!("minimal-{name}")
+        };
+    }
+    let target_dir = if name.is_empty() {
         target_dir
     } else {
-        cmd.args(["--features", &features.join(",")]);
-        target_dir.join(features.join("-"))
+        if !features.is_empty() {
+            cmd.args(["--features", &features.join(",")]);
+        }
+        target_dir.join(name)
     };
     cmd.env("CARGO_TARGET_DIR", &target_dir);
     let out = cmd.output().expect("running cargo for the firmware");
@@ -996,6 +1013,25 @@ fn firmware_instruction_counts() {
         }
     }
     println!("- other crates' surviving symbols: {libs:?}");
+
+    // What an application links: the runtime with only the kinds its policy needs.
+    println!("\nThe runtime's share of flash by the kinds built in (runtime features):");
+    println!("| build | runtime flash (B) |\n|---|---:|");
+    let share = |e: &Elf| e.flash() as i64 - bare.flash() as i64;
+    for (label, features) in [
+        ("BAS, RBF grid, linear skew (no optional feature)", &[][..]),
+        ("+ poly", &["bas-runtime/poly"][..]),
+        ("+ trees", &["bas-runtime/trees"][..]),
+        ("+ exhaustive", &["bas-runtime/exhaustive"][..]),
+        ("+ discrete", &["bas-runtime/discrete"][..]),
+        ("+ aam", &["bas-runtime/aam"][..]),
+        ("+ power-skew", &["bas-runtime/power-skew"][..]),
+        ("+ table-skew", &["bas-runtime/table-skew"][..]),
+    ] {
+        let e = read_elf(&build_firmware_with(false, features));
+        println!("| {label} | {} |", share(&e));
+    }
+    println!("| every kind (the default) | {} |", share(&elf));
 
     // Cost model.
     let model = CostModel::CORTEX_M4F;
