@@ -186,8 +186,9 @@ pub struct Controller<'a> {
     query_cost: u32,
     decide_cost: u32,
     aam: AamState,
-    /// Scratch of the RBF fast path, filled per decision: in the controller rather than
-    /// on the stack, so that `decide`'s peak stack does not pay for it.
+    /// The RBF cache: laid out for the policy by `new`, its bases written per decision.
+    /// In the controller rather than on the stack, so that `decide`'s peak stack does
+    /// not pay for it, and so that what does not change is laid out once.
     rows: RbfRows,
 }
 

@@ -5,9 +5,11 @@
 //! `RIDGE=x` (ridge per sample, default the trainer's), `START=w` (training episodes start
 //! with theta and theta_dot uniform in [-w, w], default the plant's 0.2), `TESTS=n` (test
 //! episodes per noise level, default 100), `FROM_REST=1` (test episodes start at (0, 0)),
-//! `MIRROR=1` (learn from the samples and their mirror images, `train --mirror`).
+//! `MIRROR=1` (learn from the samples and their mirror images, `train --mirror`),
+//! `RBF=gaussian|distance SIGMA=s` (another radial function and width on the paper's
+//! 3x3x3 grid, `TrainConfig::rbf`).
 //! Seeds run in parallel; the last two lines summarise each noise level.
-use bas_runtime::{Controller, Policy};
+use bas_runtime::{Controller, Policy, RbfKernel};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::{samples, train, Algo, TrainConfig};
 use firmware_sim::closed_loop::{run, LoopConfig};
@@ -89,6 +91,14 @@ fn main() {
             let source = pendulum(10.0, train_start);
             let set = cfg.action_set(&source).unwrap();
             cfg.mirror = std::env::var_os("MIRROR").is_some();
+            if let Ok(k) = std::env::var("RBF") {
+                let kernel = match k.as_str() {
+                    "gaussian" => RbfKernel::Gaussian,
+                    "distance" => RbfKernel::Distance,
+                    _ => panic!("RBF={k}: gaussian or distance"),
+                };
+                cfg.rbf = Some((kernel, env("SIGMA").unwrap_or(1.0)));
+            }
             let data = samples::collect(&source, episodes, &set, seed);
             let t = train(&data, &cfg, &indicatif::ProgressBar::hidden()).unwrap();
             let results = noises

@@ -80,6 +80,9 @@ pub struct TrainConfig {
     /// Learn from the samples and their mirror images
     /// ([`Samples::with_mirror_images`]); only for a mirror-symmetric plant.
     pub mirror: bool,
+    /// Replaces the radial function and the width `sigma` of the preset RBF grid (the
+    /// grid itself stays); `None` keeps the preset's. Only for a preset RBF basis.
+    pub rbf: Option<(RbfKernel, f32)>,
 }
 
 impl TrainConfig {
@@ -98,6 +101,7 @@ impl TrainConfig {
             trees: ExtraTreesParams::default(),
             seed: 0,
             mirror: false,
+            rbf: None,
         }
     }
 
@@ -128,6 +132,25 @@ impl TrainConfig {
                 )));
             }
             spec.discount = g as f32;
+        }
+        if let Some((k, s)) = self.rbf {
+            match &mut spec.basis {
+                BasisSpec::Rbf { kernel, sigma, .. } if s.is_finite() && s > 0.0 => {
+                    *kernel = k;
+                    *sigma = s;
+                }
+                BasisSpec::Rbf { .. } => {
+                    return Err(TrainError::Config(format!(
+                        "RBF sigma {s}: must be a positive number"
+                    )))
+                }
+                _ => {
+                    return Err(TrainError::Config(format!(
+                        "an RBF kernel was given, but the {} preset's basis is not an RBF grid",
+                        self.domain
+                    )))
+                }
+            }
         }
         let inputs = spec.normalise.len() as u8;
         match (self.algo, &spec.basis) {
