@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::le::{F32s, U32s};
-use crate::math::{exp_exact, exp_fast_nonpositive, MathKernel};
+use crate::math::{exp_exact_nonpositive, exp_fast_nonpositive, MathKernel};
 use crate::seq::Bounded;
 use crate::Error;
 
@@ -401,13 +401,13 @@ impl RbfRows {
         let exact = |x: &[f32], o: &mut [f32]| MathKernel::Exact.exp_slice(x, o);
         let fast = |x: &[f32], o: &mut [f32]| MathKernel::Fast.exp_slice(x, o);
         match (kernel, self.distance) {
+            // The argument `r / -(2 sigma^2)` is never positive (`-0.0` at the centre).
             (MathKernel::Exact, true) => {
-                self.values_with::<true>(x, weights, out, exp_exact, exact)
+                self.values_with::<true>(x, weights, out, exp_exact_nonpositive, exact)
             }
             (MathKernel::Exact, false) => {
-                self.values_with::<false>(x, weights, out, exp_exact, exact)
+                self.values_with::<false>(x, weights, out, exp_exact_nonpositive, exact)
             }
-            // The argument `r / -(2 sigma^2)` is never positive.
             (MathKernel::Fast, true) => {
                 self.values_with::<true>(x, weights, out, exp_fast_nonpositive, fast)
             }

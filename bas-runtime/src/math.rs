@@ -188,6 +188,40 @@ pub fn exp_exact(x: f32) -> f32 {
     y * f32::from_bits(((k + 127) as u32) << 23)
 }
 
+/// [`exp_exact`] of an `x` whose sign bit is set (`-0.0` and below) or NaN, as every
+/// radial function's argument is, bit for bit: the same operations with the sign's
+/// choices made (test `exp_exact_nonpositive_is_exp_exact`). For a positive `x` it is
+/// wrong; only the radial loop calls it.
+#[inline]
+pub(crate) fn exp_exact_nonpositive(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let hx = bits & 0x7fff_ffff;
+    if hx >= 0x42ae_ac50 {
+        return libm::expf(x);
+    }
+    let (k, hi, lo) = if hx > 0x3eb1_7218 {
+        let k: i32 = if hx > 0x3f85_1592 {
+            (INV_LN2 * x + -0.5) as i32
+        } else {
+            -1
+        };
+        let kf = k as f32;
+        (k, x - kf * LN2_HI, kf * LN2_LO)
+    } else if hx > 0x3900_0000 {
+        (0, x, 0.0)
+    } else {
+        return 1.0 + x;
+    };
+    let r = hi - lo;
+    let rr = r * r;
+    let c = r - rr * (P1 + rr * P2);
+    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+    if k == 0 {
+        return y;
+    }
+    y * f32::from_bits(((k + 127) as u32) << 23)
+}
+
 /// [`exp_exact`] of every element of `x` into `out` (the shorter length), the same bits,
 /// written without branches so that a compiler can run several lanes at once (SSE on
 /// x86-64: about 3 times the throughput of the scalar loop).
@@ -406,6 +440,36 @@ mod test {
     #[ignore = "every f32: about a minute; run with --ignored after touching exp_exact_slice"]
     fn exp_exact_slice_is_exp_exact() {
         check_slice(1);
+    }
+
+    /// Every `f32` with the sign bit set when run with `--ignored` (about 2^31), a
+    /// stride through them otherwise, and NaN.
+    fn check_exact_nonpositive(stride: u32) {
+        let mut bits = 0x8000_0000u32;
+        loop {
+            let x = f32::from_bits(bits);
+            let (a, b) = (exp_exact_nonpositive(x), exp_exact(x));
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "{x:e}: {a:e} vs {b:e}"
+            );
+            match bits.checked_add(stride) {
+                Some(b) => bits = b,
+                None => break,
+            }
+        }
+        assert!(exp_exact_nonpositive(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn exp_exact_nonpositive_is_exp_exact() {
+        check_exact_nonpositive(89);
+    }
+
+    #[test]
+    #[ignore = "every negative f32: about a minute in release"]
+    fn exp_exact_nonpositive_is_exp_exact_everywhere() {
+        check_exact_nonpositive(1);
     }
 
     #[test]
