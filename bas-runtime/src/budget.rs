@@ -106,8 +106,8 @@ impl CostModel {
     /// blob's *slowest* decision (relative error, the `pendulum-bas*` blobs weighted 3x),
     /// with the weight of any under-predicted blob raised until none is, then scaled so
     /// that every `budget_for(full)` is at least the slowest decision measured. Result:
-    /// the pendulum BAS blobs are predicted 4% to 7% above their measured mean, every blob
-    /// at or above its maximum (up to 45% above for the AAM policy, whose one query the
+    /// the pendulum BAS blobs are predicted 4% to 5% above their measured mean, every blob
+    /// at or above its maximum (up to 49% above for the AAM policy, whose one query the
     /// model's terms fit least). Only the combinations the blobs vary are
     /// determined: the fixed per-decision part (`decide`, `per_input`: the state checks,
     /// normalisation and the RBF cache) and the fixed per-query part (`query`,
@@ -116,19 +116,19 @@ impl CostModel {
     /// the loop besides the radial function. Refit after any change to the decision path
     /// (BENCHMARKS.md, "Cost model").
     pub const CORTEX_M4F: CostModel = CostModel {
-        decide: 646,
-        per_input: 161,
+        decide: 678,
+        per_input: 159,
         query: 0,
-        per_centre_input: 42,
-        exp_exact: 34,
+        per_centre_input: 43,
+        exp_exact: 32,
         exp_fast: 15,
-        sqrt_exact: 3,
+        sqrt_exact: 4,
         sqrt_fast: 7,
-        per_term_factor: 21,
+        per_term_factor: 22,
         per_weight: 3,
         per_tree_node: 19,
         per_block: 0,
-        per_action: 366,
+        per_action: 364,
     };
 }
 
