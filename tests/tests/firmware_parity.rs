@@ -376,6 +376,21 @@ fn firmware_matches_host_bit_for_bit() {
         host.len(),
         entries.len()
     );
+    // The closed-loop episode: the firmware's action at every step is the one the host's
+    // loop applied, so with the MCU deciding, the plant goes through the same states.
+    let bi = entries
+        .iter()
+        .position(|e| e.name == "trained-pendulum-episode")
+        .expect("the manifest has the pendulum episode");
+    let (_, applied) = pendulum_episode();
+    for (t, a) in applied.iter().enumerate() {
+        let got = &fw.results[&(bi, t, "u".to_string())];
+        assert_eq!(got.action, vec![a.to_bits()], "episode step {t}");
+    }
+    eprintln!(
+        "firmware parity: the {}-step pendulum episode's actions are the host loop's",
+        applied.len()
+    );
 }
 
 // ---------------------------------------------------------------------------------------
@@ -618,7 +633,8 @@ fn generated() -> Vec<(String, PolicySpec)> {
     out
 }
 
-/// The generated state files: 32 states per domain, in the plants' usual ranges.
+/// The generated state files: 32 states per domain, in the plants' usual ranges, and a
+/// closed-loop episode's observations.
 fn generated_states() -> Vec<(&'static str, Vec<Vec<f32>>)> {
     let make = |seed, lo: &[f32], hi: &[f32]| {
         let mut r = Rng(seed);
@@ -636,7 +652,60 @@ fn generated_states() -> Vec<(&'static str, Vec<Vec<f32>>)> {
         ),
         ("car-on-hill.states", make(300, &[-1.0, -2.0], &[1.0, 2.0])),
         ("calibration4.states", make(400, &[-1.0; 4], &[1.0; 4])),
+        ("pendulum-episode.states", pendulum_episode().0),
     ]
+}
+
+/// A whole closed-loop pendulum episode on the host (`firmware-sim`, the trained 8-bit
+/// BAS policy, 3,000 steps at the plant's 10 N of actuator noise, seed 5): the
+/// observation the controller got at every step, and the action it applied. The
+/// firmware decides the same observations; when every one of its actions equals the
+/// host's, the plant, which depends on nothing else, goes through the same states: the
+/// emulated MCU in the loop flies the host's trajectory.
+fn pendulum_episode() -> (Vec<Vec<f32>>, Vec<f32>) {
+    use firmware_sim::closed_loop::{run, LoopConfig};
+    use firmware_sim::plants::{build, Domain, PlantConfig};
+    let blob = std::fs::read(blobs_dir().join("trained-pendulum-bas8-exact.bas")).unwrap();
+    let mut ctl = Controller::new(Policy::new_checked(&blob).unwrap());
+    let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
+    let cfg = LoopConfig {
+        episodes: 1,
+        seed: 5,
+        record_trace: true,
+        ..LoopConfig::default()
+    };
+    let report = run(plant.as_ref(), &mut ctl, &cfg).unwrap();
+    assert!(
+        report.episodes[0].success,
+        "the episode falls: pick another seed"
+    );
+    let trace = report.trace.unwrap();
+    // Without sensor noise the loop observes `(s + 0.0) as f32` of the true state.
+    let observed = trace
+        .iter()
+        .map(|r| r.state().iter().map(|&x| (x + 0.0) as f32).collect())
+        .collect();
+    let applied = trace.iter().map(|r| r.action()[0] as f32).collect();
+    (observed, applied)
+}
+
+/// The episode's observations are what `pendulum_episode` records, and deciding them
+/// again gives the actions the loop applied (so the states file is the loop's).
+#[test]
+fn the_pendulum_episode_replays_on_the_host() {
+    let (observed, applied) = pendulum_episode();
+    assert_eq!(observed.len(), 3000);
+    let committed = read_states(&blobs_dir().join("pendulum-episode.states"));
+    assert!(
+        committed == observed,
+        "pendulum-episode.states differs from its generator: rerun with BAS_BLESS=1"
+    );
+    let blob = std::fs::read(blobs_dir().join("trained-pendulum-bas8-exact.bas")).unwrap();
+    let mut ctl = Controller::new(Policy::new_checked(&blob).unwrap());
+    for (t, (s, &a)) in observed.iter().zip(&applied).enumerate() {
+        let d = ctl.decide(s, UNLIMITED, &mut SimCounter::new()).unwrap();
+        assert_eq!(d.action[0].to_bits(), a.to_bits(), "step {t}");
+    }
 }
 
 #[test]
