@@ -615,7 +615,8 @@ impl Rbf<'_> {
     }
 }
 
-/// Whether a cached grid of `rows` x `last` centres is laid out flat once per decision.
+/// Whether a cached grid of `rows` x `last` centres is laid out whole (when the controller
+/// is built; a decision writes only the bases) rather than pass by pass.
 fn lays_flat(rows: usize, last: usize) -> bool {
     last > 0 && rows.saturating_mul(last) <= PASS_CAP
 }
