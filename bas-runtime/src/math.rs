@@ -154,15 +154,29 @@ const P2: f32 = f32::from_bits(0xbb35_5215);
 /// `--ignored`, and on a sample otherwise.
 #[inline]
 pub fn exp_exact(x: f32) -> f32 {
-    let bits = x.to_bits();
-    let hx = bits & 0x7fff_ffff;
+    exp_exact_signed(x, x.to_bits() >> 31 != 0)
+}
+
+/// [`exp_exact`] of an `x` whose sign bit is set (`-0.0` and below) or NaN, as every
+/// radial function's argument is, bit for bit: the sign is known, so its choices are
+/// made at compile time (test `exp_exact_nonpositive_is_exp_exact`). For a positive `x`
+/// it is wrong; only the radial loop calls it.
+#[inline]
+pub(crate) fn exp_exact_nonpositive(x: f32) -> f32 {
+    exp_exact_signed(x, true)
+}
+
+/// The body of [`exp_exact`], with `neg` the sign of `x` (NaN takes libm's path either
+/// way).
+#[inline(always)]
+fn exp_exact_signed(x: f32, neg: bool) -> f32 {
+    let hx = x.to_bits() & 0x7fff_ffff;
     if hx >= 0x42ae_ac50 {
         // |x| >= 87.33 or NaN: overflow, underflow and NaN handling stay libm's.
         return libm::expf(x);
     }
     // Argument reduction, as libm: x = k ln2 + r, |r| <= ln2 / 2.
     let (k, hi, lo) = if hx > 0x3eb1_7218 {
-        let neg = bits >> 31 != 0;
         let k: i32 = if hx > 0x3f85_1592 {
             (INV_LN2 * x + if neg { -0.5 } else { 0.5 }) as i32
         } else if neg {
@@ -185,40 +199,6 @@ pub fn exp_exact(x: f32) -> f32 {
         return y;
     }
     // k in [-126, 126] here: 2^k is a normal f32 and y * 2^k rounds once, as scalbnf.
-    y * f32::from_bits(((k + 127) as u32) << 23)
-}
-
-/// [`exp_exact`] of an `x` whose sign bit is set (`-0.0` and below) or NaN, as every
-/// radial function's argument is, bit for bit: the same operations with the sign's
-/// choices made (test `exp_exact_nonpositive_is_exp_exact`). For a positive `x` it is
-/// wrong; only the radial loop calls it.
-#[inline]
-pub(crate) fn exp_exact_nonpositive(x: f32) -> f32 {
-    let bits = x.to_bits();
-    let hx = bits & 0x7fff_ffff;
-    if hx >= 0x42ae_ac50 {
-        return libm::expf(x);
-    }
-    let (k, hi, lo) = if hx > 0x3eb1_7218 {
-        let k: i32 = if hx > 0x3f85_1592 {
-            (INV_LN2 * x + -0.5) as i32
-        } else {
-            -1
-        };
-        let kf = k as f32;
-        (k, x - kf * LN2_HI, kf * LN2_LO)
-    } else if hx > 0x3900_0000 {
-        (0, x, 0.0)
-    } else {
-        return 1.0 + x;
-    };
-    let r = hi - lo;
-    let rr = r * r;
-    let c = r - rr * (P1 + rr * P2);
-    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
-    if k == 0 {
-        return y;
-    }
     y * f32::from_bits(((k + 127) as u32) << 23)
 }
 
