@@ -3,8 +3,8 @@
 //! controllers, episode counts or repetitions.
 //!
 //! `cargo run --release -p bas-trainer --example bicycle_points -- OUT REPS EPISODES
-//! CONTROLLER...`, e.g. `-- /tmp/bike 3 1000 discrete:3 axes`; `LOOKAHEAD=N` and
-//! `TEST_EPISODES=N` override those settings.
+//! CONTROLLER...`, e.g. `-- /tmp/bike 3 1000 discrete:3 axes`; `LOOKAHEAD=N`,
+//! `TEST_EPISODES=N` and `BITS=N` (per action variable) override those settings.
 
 use bas_trainer::experiment::{bicycle, format_table, run_one, Protocol};
 
@@ -24,6 +24,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Ok(v) = std::env::var("LOOKAHEAD") {
         p.lookahead = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("BITS") {
+        p.bits = v.parse()?;
     }
     if let Ok(v) = std::env::var("TEST_EPISODES") {
         p.common.test_episodes = v.parse()?;

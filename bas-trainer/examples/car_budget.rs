@@ -1,5 +1,5 @@
 //! Blob size against steps to the goal: BAS-FQI-trees car-on-the-hill policies at 0.5 s
-//! (8 bits, 160 FQI iterations, the `experiment car-on-hill` protocol) trained under
+//! (by default 8 bits, 160 FQI iterations, the `experiment car-on-hill` protocol) trained under
 //! several `[deploy] max_blob_bytes` budgets, each from the same samples, over a few
 //! training seeds. Each policy is driven from (-0.5, 0) without noise (one deterministic
 //! episode); a row per (budget, seed): blob bytes, leaves per tree, steps to the goal.
@@ -7,7 +7,9 @@
 //! `cargo run --release -p bas-trainer --example car_budget -- [transitions] [trees] [seeds] [budgets KiB, comma-separated; 0 = unlimited]`
 //!
 //! Defaults: 3,000 transitions, 10 trees per block, seeds 1 to 3, budgets
-//! 8,16,32,64,128,0 KiB. Unlimited is the compact encoding without a budget.
+//! 8,16,32,64,128,0 KiB. Unlimited is the compact encoding without a budget. `BITS=N`
+//! sets the resolution (default 8), with 20 FQI iterations per bit (the same 20 steps of
+//! lookahead).
 use std::time::Instant;
 
 use bas_runtime::{BasisSpec, Policy};
@@ -30,18 +32,22 @@ fn main() {
         .split(',')
         .map(|s| s.trim().parse::<usize>().unwrap() * 1024)
         .collect();
+    let bits: u8 = std::env::var("BITS").map_or(8, |s| s.parse().unwrap());
+    let iterations = 20 * usize::from(bits);
     let plant_config = PlantConfig {
         noise: None,
         period: Some(0.5),
     };
-    println!("transitions {n}, {trees} trees per block, 8 bits, 160 FQI iterations, period 0.5 s");
+    println!(
+        "transitions {n}, {trees} trees per block, {bits} bits, {iterations} FQI iterations, period 0.5 s"
+    );
     println!("budget_bytes seed blob_bytes format leaves_per_tree_max reached steps train_s");
     for seed in 1..=seeds {
         let plant = build(Domain::CarOnHill, &plant_config).unwrap();
         let mut base =
             TrainConfig::paper(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas).unwrap();
-        base.problem.set_bits(8);
-        base.problem.learner.set_iterations(160);
+        base.problem.set_bits(bits);
+        base.problem.learner.set_iterations(iterations);
         if let Architecture::Trees { trees: t, .. } = &mut base.problem.architecture {
             *t = trees;
         }

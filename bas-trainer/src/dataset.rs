@@ -516,3 +516,47 @@ impl LinearData {
         }
     }
 }
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::chain::{self, GAMMA};
+
+    #[test]
+    fn discrete_data_of_the_chain_by_hand() {
+        let t = chain::problem(chain::POLY, "kind = \"lspi\"")
+            .template()
+            .unwrap();
+        let mut samples = chain::samples(1);
+        samples.rows[3].terminal = true;
+        let d = discrete(&samples, &t, GAMMA).unwrap();
+        // s in [0, 1] is normalised to [-1, 1]; the features are (1, z).
+        let phi = |s: f32| vec![1.0, 2.0 * s - 1.0];
+        assert_eq!((d.features, d.blocks, d.len()), (2, 2, 4));
+        assert_eq!(d.phi, [phi(0.), phi(0.), phi(1.), phi(1.)].concat());
+        // Left is block 0, right block 1 (the controller's actions, nearest).
+        assert_eq!(d.block, [0, 1, 0, 1]);
+        assert_eq!(d.reward, [0.0, 0.0, 0.0, 1.0]);
+        // A terminal next state is not bootstrapped from.
+        assert_eq!(d.discount, [GAMMA, GAMMA, GAMMA, 0.0]);
+        let Next::Cached { phi: next, allowed } = &d.next else {
+            panic!("a discrete controller caches its next features");
+        };
+        assert_eq!(next, &[phi(0.), phi(1.), phi(0.), phi(1.)].concat());
+        assert_eq!(allowed, &[0b11; 4]);
+    }
+
+    #[test]
+    fn greedy_next_takes_the_larger_allowed_block_and_zero_at_the_end() {
+        let t = chain::problem(chain::POLY, "kind = \"lspi\"")
+            .template()
+            .unwrap();
+        let mut samples = chain::samples(1);
+        samples.rows[3].terminal = true;
+        let d = discrete(&samples, &t, GAMMA).unwrap();
+        // Left: 1 everywhere; right: 3 z, so -3 at state 0 and 3 at state 1.
+        let next = d.greedy_next(&t, &[1.0, 0.0, 0.0, 3.0]).unwrap();
+        assert_eq!(next.block, [0, 1, 0, 0]);
+        assert_eq!(next.value, [1.0, 3.0, 1.0, 0.0]);
+    }
+}

@@ -1048,3 +1048,75 @@ pub fn export_trees(
         ..spec.clone()
     })
 }
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::chain::{self, GAMMA};
+    use crate::dataset::discrete;
+    use crate::progress::Silent;
+
+    fn close(got: [[f64; 2]; 2], want: impl Fn(u8, bool) -> f64, tol: f64) {
+        for s in 0..2u8 {
+            for (a, right) in [false, true].into_iter().enumerate() {
+                let w = want(s, right);
+                let g = got[usize::from(s)][a];
+                assert!(
+                    (g - w).abs() <= tol * (1.0 + w.abs()),
+                    "Q({s}, {a}) = {g} against {w}"
+                );
+            }
+        }
+    }
+
+    fn least_squares(iterations: usize) -> [[f64; 2]; 2] {
+        let t = chain::problem(chain::POLY, "kind = \"fqi\"")
+            .template()
+            .unwrap();
+        let d = discrete(&chain::samples(1), &t, GAMMA).unwrap();
+        let cfg = FqiConfig {
+            iterations,
+            ..FqiConfig::default()
+        };
+        let (w, _) = fqi_least_squares(&d, &t, &cfg, &Silent).unwrap();
+        let blob = t.blob_with(&w).unwrap();
+        [chain::values(&blob, 0), chain::values(&blob, 1)]
+    }
+
+    #[test]
+    fn least_squares_fqi_is_value_iteration_on_the_chain() {
+        for k in 1..=4 {
+            close(least_squares(k), |s, r| chain::q(k, s, r), 1e-6);
+        }
+        let q = chain::q_star();
+        close(
+            least_squares(400),
+            |s, r| q[usize::from(s)][usize::from(r)],
+            1e-4,
+        );
+    }
+
+    #[test]
+    fn tree_fqi_is_value_iteration_on_the_chain() {
+        let problem = chain::problem(
+            "kind = \"trees\"\ntrees = 3\nn_min = 2",
+            "kind = \"fqi-trees\"\niterations = 1",
+        );
+        let t = problem.template().unwrap();
+        let d = TreeData::from_discrete(&chain::samples(1), &t, GAMMA).unwrap();
+        let params = problem.tree_params().unwrap();
+        for k in 1..=4 {
+            let cfg = FqiTreesConfig {
+                iterations: k,
+                ..FqiTreesConfig::default()
+            };
+            let (spec, report) =
+                fqi_trees(&d, &t, &cfg, &params, &Deploy::default(), 7, &Silent).unwrap();
+            assert_eq!(report.iterations, k);
+            let blob = spec.to_blob().unwrap();
+            // Every leaf holds one sample: the regression is exact, up to f32.
+            let got = [chain::values(&blob, 0), chain::values(&blob, 1)];
+            close(got, |s, r| chain::q(k, s, r), 1e-6);
+        }
+    }
+}

@@ -12,6 +12,8 @@
 #![warn(missing_docs)]
 
 pub mod atomic;
+#[cfg(test)]
+mod chain;
 pub mod dataset;
 pub mod demo;
 pub mod diagnose;

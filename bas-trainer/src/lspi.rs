@@ -250,3 +250,51 @@ pub fn lspi(
     report.warnings.dedup();
     Ok((w, report))
 }
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::chain::{self, GAMMA};
+    use crate::dataset::discrete;
+    use crate::progress::Silent;
+
+    fn learn(iterations: usize) -> [[f64; 2]; 2] {
+        let t = chain::problem(chain::POLY, "kind = \"lspi\"")
+            .template()
+            .unwrap();
+        let d = discrete(&chain::samples(1), &t, GAMMA).unwrap();
+        let cfg = LspiConfig {
+            max_iterations: iterations,
+            ..LspiConfig::default()
+        };
+        let (w, _) = lspi(&d, &t, &cfg, &Silent).unwrap();
+        let blob = t.blob_with(&w).unwrap();
+        [chain::values(&blob, 0), chain::values(&blob, 1)]
+    }
+
+    fn close(got: [[f64; 2]; 2], want: [[f64; 2]; 2]) {
+        for s in 0..2 {
+            for a in 0..2 {
+                assert!(
+                    (got[s][a] - want[s][a]).abs() < 1e-5,
+                    "Q({s}, {a}) = {} against {}",
+                    got[s][a],
+                    want[s][a]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lstdq_evaluates_the_first_policy_exactly() {
+        // The zero weights' greedy policy goes left everywhere (ties go to block 0):
+        // left stays at 0 for ever, and right from state 1 pays 1 once.
+        close(learn(1), [[0.0, 0.0], [0.0, 1.0]]);
+    }
+
+    #[test]
+    fn lspi_reaches_the_chains_optimal_values() {
+        // Policy iteration settles in three improvements on a two-state chain.
+        close(learn(20), chain::q_star());
+    }
+}
