@@ -24,8 +24,8 @@ use rayon::prelude::*;
 
 use bas_runtime::basis::{grid_threshold, LeafCode, COMPACT_MAX_CODE};
 
-/// Marker in [`Node::feature`] for a leaf.
-pub const LEAF: u16 = u16::MAX;
+/// Marker in [`Node::feature`] for a leaf: the runtime's, since nodes export as they are.
+pub use bas_runtime::basis::LEAF;
 /// Deepest tree built, in nodes: the runtime's limit, so every forest exports.
 pub const MAX_DEPTH: usize = bas_runtime::basis::MAX_TREE_DEPTH;
 
