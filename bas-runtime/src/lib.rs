@@ -11,7 +11,6 @@ extern crate alloc;
 pub mod action;
 pub mod basis;
 pub mod blob;
-pub mod budget;
 pub mod controller;
 mod error;
 mod greedy;
@@ -30,6 +29,8 @@ pub use blob::{ActionSpec, BasisSpec, ControllerSpec, PolicySpec, SkewSpec, Tree
 pub use blob::{CompactLeavesSpec, CompactSplitSpec};
 pub use blob::{Policy, FORMAT_VERSION, MAGIC};
 pub use budget::{CostModel, CostUnit, CycleCounter, QueryCosts, SimCounter, UNLIMITED};
+/// The cycle counter and the cost model ([`controller::budget`], re-exported at its old path).
+pub use controller::budget;
 pub use controller::{Action, Controller, ControllerKind, Decision};
 
 /// Bytes of a [`Controller`] on a 32-bit target such as the Cortex-M4F (checked at

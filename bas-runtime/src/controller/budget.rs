@@ -16,6 +16,14 @@
 //! under [`CostModel::CORTEX_M4F_INSTRUCTIONS`] for the same queries, and build the
 //! controller with `CORTEX_M4F_INSTRUCTIONS.scaled(measured_ratio)` (or keep the default,
 //! 2 cycles per instruction, and let the controller learn).
+//!
+//! Here too: [`query_cost`], the model's cost of one query of a policy, and the
+//! per-decision bookkeeping that enforces the contract.
+
+use super::ControllerKind;
+use crate::basis::{Basis, RbfKernel};
+use crate::math::MathKernel;
+use crate::Policy;
 
 /// A free-running cycle counter.
 ///
@@ -267,4 +275,110 @@ impl Default for CostModel {
     fn default() -> Self {
         CostModel::CORTEX_M4F
     }
+}
+
+/// Budget bookkeeping for one decision.
+pub(super) struct Clock {
+    pub(super) start: u32,
+    pub(super) budget: u32,
+    /// Bound on one query (see [`QueryCosts::bound`]).
+    pub(super) bound: u32,
+    /// The model's cost of one query, charged to a simulated counter.
+    pub(super) cost: u32,
+    /// The model's cost of the decision's fixed part.
+    pub(super) fixed: u32,
+    /// The controller's measurements, updated by this decision's queries.
+    pub(super) costs: QueryCosts,
+    /// When the last query started, if one did.
+    pub(super) start_query: Option<u32>,
+}
+
+impl Clock {
+    /// Whether one more query fits; records when it starts. A query's time is measured
+    /// from its start to the next one's, bookkeeping in between included, so that one
+    /// counter read per query serves both the check and the bound.
+    #[inline]
+    pub(super) fn query<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) -> bool {
+        let now = counter.now();
+        let elapsed = now.wrapping_sub(self.start);
+        match self.start_query {
+            Some(t) => self.costs.observe(now.wrapping_sub(t)),
+            None => self.costs.observe_fixed(self.cost, self.fixed, elapsed),
+        }
+        self.bound = self.costs.bound(self.cost);
+        self.start_query = Some(now);
+        elapsed.saturating_add(self.bound) <= self.budget
+    }
+
+    /// Charges a finished query.
+    #[inline]
+    pub(super) fn done<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) {
+        counter.charge(self.cost);
+    }
+}
+
+/// Modelled cycles of one query of `policy`.
+pub fn query_cost(policy: &Policy<'_>, m: &CostModel) -> u32 {
+    let n = policy.actions().len() as u32;
+    // A query evaluates its group of blocks only (a sequential query the two of one
+    // variable, a per-level BAS query its level's); trees are charged for the deepest
+    // group's walks (`Policy::tree_depths`).
+    let blocks = policy
+        .controller()
+        .query_blocks(policy.actions())
+        .min(policy.blocks()) as u32;
+    let (exp, sqrt) = match policy.kernel() {
+        MathKernel::Exact => (m.exp_exact, m.sqrt_exact),
+        MathKernel::Fast => (m.exp_fast, m.sqrt_fast),
+    };
+    let searched = match policy.controller() {
+        ControllerKind::Discrete { .. } => 0,
+        _ => n,
+    };
+    let inputs = policy.inputs() as u32;
+    let features = policy.basis().features() as u32;
+    let basis = match policy.basis() {
+        Basis::Rbf(r) => {
+            let centres = features - u32::from(r.constant());
+            let radial = match r.kernel() {
+                RbfKernel::Distance => exp.saturating_add(sqrt),
+                RbfKernel::Gaussian => exp,
+            };
+            // Inputs whose distance a query computes per centre: every one on the general
+            // path; through the per-decision cache none when the grid is laid out flat
+            // once per decision, otherwise the staging of each pass (about one input's
+            // worth).
+            let evaluated = if !policy.rbf_cached() {
+                inputs
+            } else if r.flat_cache() {
+                0
+            } else {
+                1
+            };
+            centres
+                .saturating_mul(radial.saturating_add(m.per_centre_input.saturating_mul(evaluated)))
+        }
+        Basis::Poly(p) => {
+            let factors: u32 = p.exponents().iter().map(|&e| e as u32).sum();
+            factors
+                .saturating_add(features)
+                .saturating_mul(m.per_term_factor)
+        }
+        Basis::Trees(_) => policy.tree_depths().saturating_mul(m.per_tree_node),
+        // A compact node also decodes its threshold code and counts leaves: measured at
+        // about twice a 12-byte node's cost (car-compact-trees-bas8 on QEMU); 5/2 keeps
+        // the bound above it.
+        Basis::CompactTrees(_) => {
+            policy
+                .tree_depths()
+                .saturating_mul(m.per_tree_node)
+                .saturating_mul(5)
+                / 2
+        }
+    };
+    m.query
+        .saturating_add(searched.saturating_mul(m.per_action.saturating_add(m.per_input)))
+        .saturating_add(basis)
+        .saturating_add(features.saturating_mul(blocks).saturating_mul(m.per_weight))
+        .saturating_add(blocks.saturating_mul(m.per_block))
 }
