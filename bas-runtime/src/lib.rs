@@ -17,8 +17,8 @@ mod greedy;
 mod le;
 pub mod math;
 pub mod search;
-#[cfg(test)]
-mod testkit;
+#[cfg(any(test, feature = "testkit"))]
+pub mod testkit;
 pub mod trainer_support;
 
 pub use action::{ActionSpace, Skew, MAX_BITS};

@@ -1,8 +1,9 @@
 //! The committed fuzz corpus of `load_and_decide`, replayed on stable through the fuzz
 //! target's own code (`fuzz/fuzz_targets/common.rs`): every input loads or is refused
 //! with a typed error, and every decision keeps the contract. What `cargo fuzz` found
-//! once stays fixed without nightly.
+//! once stays fixed without nightly. Needs the `testkit` feature (the contract oracle).
 
+#![cfg(feature = "testkit")]
 #![allow(
     dead_code,
     clippy::indexing_slicing,

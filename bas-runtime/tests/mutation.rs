@@ -5,17 +5,19 @@
 //!
 //! For every mutant: `Policy::new_checked` returns `Ok` or a typed `LoadError`, never panics
 //! and does bounded work; where it loads, `decide` with random states and budgets returns
-//! an action inside every range (or a typed error), several times in a row (AAM keeps
-//! state). Figures are printed; see them with
-//! `cargo test -p bas-runtime --features std --test mutation -- --nocapture`.
+//! decisions that keep the contract ([`testkit::Oracle`]: an action inside every range or
+//! a typed error, the budget kept, ...), several times in a row (AAM keeps state).
+//! Figures are printed; see them with
+//! `cargo test -p bas-runtime --features testkit --test mutation -- --nocapture`.
 //!
-//! The blobs are written with the public `PolicySpec` writer, so this test needs the
-//! crate's `alloc` feature (the workspace test run has it through `firmware-sim`).
+//! The seeds ([`testkit::seeds`]) are written with the public `PolicySpec` writer, so
+//! this test needs the crate's `testkit` feature (the workspace test run has it through
+//! the `tests` crate).
 //!
 //! `BAS_WRITE_CORPUS=dir` additionally writes the seed blobs as the fuzz corpus
 //! (`fuzz/corpus/load_and_decide/`): 16 control bytes (see `fuzz/fuzz_targets/`) then
 //! the blob. `BAS_MUTATIONS=n` changes the number of mutations (default 200,000).
-#![cfg(feature = "alloc")]
+#![cfg(feature = "testkit")]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -28,426 +30,9 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
 
 use bas_runtime::blob::crc32;
+use bas_runtime::testkit::seeds::seed_blobs;
+use bas_runtime::testkit::{linear, Oracle, Rng};
 use bas_runtime::*;
-
-// ---------------------------------------------------------------------------------------
-// Deterministic RNG (splitmix64): no extra dev-dependency, same sequence everywhere.
-
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        if n == 0 {
-            0
-        } else {
-            (self.next() % n as u64) as usize
-        }
-    }
-    fn byte(&mut self) -> u8 {
-        self.next() as u8
-    }
-    fn chance(&mut self, percent: u64) -> bool {
-        self.next() % 100 < percent
-    }
-    fn pick<T: Copy>(&mut self, items: &[T]) -> T {
-        items[self.below(items.len())]
-    }
-}
-
-// ---------------------------------------------------------------------------------------
-// Seed policies of every kind, built with the public writer API.
-
-fn linear(lo: f32, hi: f32, bits: u8) -> ActionSpec {
-    ActionSpec {
-        lo,
-        hi,
-        bits,
-        skew: SkewSpec::Linear,
-    }
-}
-
-fn weights(n: usize) -> Vec<f32> {
-    (0..n).map(|i| ((i * 7 % 11) as f32 - 5.0) * 0.1).collect()
-}
-
-fn rbf(
-    name: &str,
-    state_dim: u8,
-    actions: Vec<ActionSpec>,
-    kernel: RbfKernel,
-    math: MathKernel,
-    per_input: usize,
-    controller: ControllerSpec,
-) -> (String, PolicySpec) {
-    let searched = !matches!(controller, ControllerSpec::Discrete { .. });
-    let inputs = state_dim as usize + if searched { actions.len() } else { 0 };
-    let blocks = controller.blocks(&actions);
-    let levels: Vec<Vec<f32>> = (0..inputs)
-        .map(|_| {
-            (0..per_input)
-                .map(|k| -1.0 + 2.0 * k as f32 / (per_input - 1) as f32)
-                .collect()
-        })
-        .collect();
-    let features = per_input.pow(inputs as u32) + 1;
-    let spec = PolicySpec {
-        domain: name.into(),
-        state_dim,
-        discount: 0.95,
-        kernel: math,
-        actions,
-        normalise: (0..inputs)
-            .map(|i| (0.1 * i as f32, 1.0 + i as f32))
-            .collect(),
-        basis: BasisSpec::Rbf {
-            constant: true,
-            kernel,
-            sigma: 0.7,
-            levels,
-        },
-        controller,
-        weights: weights(blocks * features),
-    };
-    (name.into(), spec)
-}
-
-fn identity_terms(inputs: usize) -> Vec<Vec<u8>> {
-    let mut t: Vec<Vec<u8>> = (0..inputs)
-        .map(|i| (0..inputs).map(|j| u8::from(i == j)).collect())
-        .collect();
-    t.push(vec![0; inputs]);
-    t.push((0..inputs).map(|j| if j == 0 { 2 } else { 1 }).collect());
-    t
-}
-
-fn poly(name: &str, bits: &[u8], controller: ControllerSpec) -> (String, PolicySpec) {
-    let n = bits.len();
-    let searched = !matches!(controller, ControllerSpec::Discrete { .. });
-    let inputs = n + if searched { n } else { 0 };
-    let blocks = controller.blocks(
-        &bits
-            .iter()
-            .map(|&b| linear(-1.0, 1.0, b))
-            .collect::<Vec<_>>(),
-    );
-    let terms = identity_terms(inputs);
-    let spec = PolicySpec {
-        domain: name.into(),
-        state_dim: n as u8,
-        discount: 0.9,
-        kernel: MathKernel::Exact,
-        actions: bits.iter().map(|&b| linear(-1.0, 1.0, b)).collect(),
-        normalise: vec![(0.0, 1.0); inputs],
-        basis: BasisSpec::Poly {
-            inputs: inputs as u8,
-            terms: terms.clone(),
-        },
-        controller,
-        weights: weights(blocks * terms.len()),
-    };
-    (name.into(), spec)
-}
-
-fn trees(name: &str, n_actions: usize, controller: ControllerSpec) -> (String, PolicySpec) {
-    let searched = !matches!(controller, ControllerSpec::Discrete { .. });
-    let inputs = 1 + if searched { n_actions } else { 0 };
-    let actions: Vec<ActionSpec> = (0..n_actions)
-        .map(|j| linear(-1.0, 1.0 + j as f32, 6))
-        .collect();
-    let blocks = controller.blocks(&actions);
-    let split = |feature: u16, value: f32, right: u32| TreeNodeSpec {
-        feature: Some(feature),
-        value,
-        right,
-    };
-    let leaf = |value: f32| TreeNodeSpec {
-        feature: None,
-        value,
-        right: 0,
-    };
-    let (mut nodes, mut roots) = (Vec::new(), Vec::new());
-    for b in 0..blocks {
-        // A depth-3 tree then a single leaf, per block.
-        roots.push(nodes.len() as u32);
-        let s = nodes.len() as u32;
-        let f = (b % inputs) as u16;
-        nodes.push(split(f, 0.25, s + 4));
-        nodes.push(split(0, -0.5, s + 3));
-        nodes.push(leaf(b as f32));
-        nodes.push(leaf(-(b as f32)));
-        nodes.push(leaf(0.5));
-        roots.push(nodes.len() as u32);
-        nodes.push(leaf(0.1 * b as f32));
-    }
-    let spec = PolicySpec {
-        domain: name.into(),
-        state_dim: 1,
-        discount: 0.9,
-        kernel: MathKernel::Fast,
-        actions,
-        normalise: vec![(0.0, 1.0); inputs],
-        basis: BasisSpec::Trees {
-            inputs: inputs as u8,
-            trees_per_block: 2,
-            roots,
-            nodes,
-        },
-        controller,
-        weights: vec![],
-    };
-    (name.into(), spec)
-}
-
-/// [`trees`]'s policies in the compact encoding (format 2): per block a tree of two
-/// splits (the left child a split, the right a leaf) and a single leaf; `u16` leaf codes,
-/// or `f32` leaves and 4-byte indices when `wide`.
-fn compact_trees(
-    name: &str,
-    n_actions: usize,
-    controller: ControllerSpec,
-    wide: bool,
-) -> (String, PolicySpec) {
-    let (_, mut spec) = trees(name, n_actions, controller);
-    let BasisSpec::Trees { inputs, .. } = spec.basis else {
-        panic!("trees() writes a Trees basis")
-    };
-    let blocks = spec.controller.blocks(&spec.actions);
-    let (mut splits, mut roots, mut values) = (Vec::new(), Vec::new(), Vec::new());
-    for b in 0..blocks {
-        roots.push(splits.len() as u32);
-        let f = (b % inputs as usize) as u8;
-        splits.push(CompactSplitSpec {
-            feature: f,
-            threshold: 40_000,
-            left_leaf: false,
-            right_leaf: true,
-            right: 2,
-        });
-        splits.push(CompactSplitSpec {
-            feature: 0,
-            threshold: 16_000,
-            left_leaf: true,
-            right_leaf: true,
-            right: 1,
-        });
-        values.extend([b as f32, -(b as f32), 0.5]);
-        roots.push(splits.len() as u32);
-        values.push(0.1 * b as f32);
-    }
-    let leaves = if wide {
-        CompactLeavesSpec::F32 { values }
-    } else {
-        CompactLeavesSpec::U16 {
-            offset: -4.0,
-            scale: 8.0 / 65535.0,
-            codes: values
-                .iter()
-                .map(|v| ((v + 4.0) / (8.0 / 65535.0)).round() as u16)
-                .collect(),
-        }
-    };
-    spec.domain = name.into();
-    spec.basis = BasisSpec::CompactTrees {
-        inputs,
-        trees_per_block: 2,
-        index_bytes: if wide { 4 } else { 2 },
-        grid: vec![(-1.0, 2.0 / 65535.0); inputs as usize],
-        roots,
-        splits,
-        leaves,
-    };
-    (name.into(), spec)
-}
-
-fn aam() -> ControllerSpec {
-    ControllerSpec::Aam {
-        factor: 2.0,
-        initial_step: 4.0,
-        min_step: 1.0,
-        max_step: 64.0,
-    }
-}
-
-/// One policy of every controller and basis kind, 1 to 4 action variables.
-fn seeds() -> Vec<(String, PolicySpec)> {
-    let pend = vec![linear(-50.0, 50.0, 8)];
-    let mut out = vec![
-        rbf(
-            "rbf-distance-exact-bas",
-            2,
-            pend.clone(),
-            RbfKernel::Distance,
-            MathKernel::Exact,
-            3,
-            ControllerSpec::Bas,
-        ),
-        rbf(
-            "rbf-gaussian-fast-bas",
-            2,
-            pend.clone(),
-            RbfKernel::Gaussian,
-            MathKernel::Fast,
-            3,
-            ControllerSpec::Bas,
-        ),
-        rbf(
-            "rbf-distance-fast-bas-2d",
-            1,
-            vec![linear(-1.0, 1.0, 5), linear(0.0, 10.0, 3)],
-            RbfKernel::Distance,
-            MathKernel::Fast,
-            2,
-            ControllerSpec::Bas,
-        ),
-        rbf(
-            "rbf-gaussian-exact-aam",
-            1,
-            pend.clone(),
-            RbfKernel::Gaussian,
-            MathKernel::Exact,
-            4,
-            aam(),
-        ),
-        rbf(
-            "rbf-distance-exact-exhaustive",
-            1,
-            pend.clone(),
-            RbfKernel::Distance,
-            MathKernel::Exact,
-            4,
-            ControllerSpec::Exhaustive { per_dim: 9 },
-        ),
-        rbf(
-            "rbf-gaussian-exact-discrete",
-            2,
-            pend.clone(),
-            RbfKernel::Gaussian,
-            MathKernel::Exact,
-            3,
-            ControllerSpec::Discrete {
-                actions: vec![vec![-50.0], vec![0.0], vec![50.0]],
-            },
-        ),
-        poly("poly-bas-1d", &[6], ControllerSpec::Bas),
-        poly("poly-bas-2d", &[5, 3], ControllerSpec::Bas),
-        poly("poly-bas-3d", &[3, 2, 4], ControllerSpec::Bas),
-        poly("poly-bas-4d", &[4, 4, 2, 1], ControllerSpec::Bas),
-        poly(
-            "poly-exhaustive-1d",
-            &[8],
-            ControllerSpec::Exhaustive { per_dim: 33 },
-        ),
-        poly(
-            "poly-exhaustive-2d",
-            &[8, 8],
-            ControllerSpec::Exhaustive { per_dim: 5 },
-        ),
-        poly(
-            "poly-discrete-1d",
-            &[8],
-            ControllerSpec::Discrete {
-                actions: vec![vec![-1.0], vec![0.0], vec![1.0]],
-            },
-        ),
-        poly(
-            "poly-discrete-2d",
-            &[8, 8],
-            ControllerSpec::Discrete {
-                actions: vec![vec![-1.0, 1.0], vec![0.5, -0.5]],
-            },
-        ),
-        poly("poly-seq-3d", &[3, 2, 4], ControllerSpec::BasSequential),
-        trees("trees-seq-2d", 2, ControllerSpec::BasSequential),
-        rbf(
-            "rbf-gaussian-exact-seq-2d",
-            1,
-            vec![linear(-1.0, 1.0, 5), linear(0.0, 10.0, 3)],
-            RbfKernel::Gaussian,
-            MathKernel::Exact,
-            2,
-            ControllerSpec::BasSequential,
-        ),
-        poly("poly-aam-1d", &[8], aam()),
-        poly("poly-aam-3d", &[8, 4, 24], aam()),
-        trees("trees-bas-1d", 1, ControllerSpec::Bas),
-        trees("trees-bas-2d", 2, ControllerSpec::Bas),
-        trees(
-            "trees-discrete",
-            1,
-            ControllerSpec::Discrete {
-                actions: vec![vec![-1.0], vec![1.0]],
-            },
-        ),
-        trees(
-            "trees-exhaustive",
-            1,
-            ControllerSpec::Exhaustive { per_dim: 7 },
-        ),
-        trees("trees-aam", 1, aam()),
-        compact_trees("compact-trees-bas-1d", 1, ControllerSpec::Bas, false),
-        compact_trees("compact-trees-bas-2d", 2, ControllerSpec::Bas, true),
-        compact_trees(
-            "compact-trees-discrete",
-            1,
-            ControllerSpec::Discrete {
-                actions: vec![vec![-1.0], vec![1.0]],
-            },
-            false,
-        ),
-        compact_trees(
-            "compact-trees-exhaustive",
-            1,
-            ControllerSpec::Exhaustive { per_dim: 7 },
-            true,
-        ),
-        compact_trees("compact-trees-aam", 1, aam(), false),
-    ];
-    // Skews: power law and table, and the most bits.
-    let mut power = poly("poly-bas-power-skew", &[5, 24], ControllerSpec::Bas);
-    power.1.actions[0].skew = SkewSpec::Power { exponent: 2.0 };
-    power.1.actions[1].skew = SkewSpec::Power { exponent: 0.5 };
-    out.push(power);
-    let mut table = rbf(
-        "rbf-gaussian-fast-table-skew",
-        2,
-        vec![linear(-50.0, 50.0, 10)],
-        RbfKernel::Gaussian,
-        MathKernel::Fast,
-        3,
-        ControllerSpec::Bas,
-    );
-    table.1.actions[0].skew = SkewSpec::Table {
-        knots: vec![-50.0, -10.0, 0.0, 10.0, 50.0],
-    };
-    out.push(table);
-    let mut table_aam = poly("poly-aam-table-skew", &[7], aam());
-    table_aam.1.actions[0].skew = SkewSpec::Table {
-        knots: vec![-1.0, -0.9, 0.0, 0.2, 1.0],
-    };
-    out.push(table_aam);
-    out
-}
-
-fn seed_blobs() -> Vec<(String, Vec<u8>)> {
-    seeds()
-        .into_iter()
-        .map(|(name, spec)| {
-            let blob = spec
-                .to_blob()
-                .unwrap_or_else(|e| panic!("seed {name} does not encode: {e:?}"));
-            Policy::new_checked(&blob)
-                .unwrap_or_else(|e| panic!("seed {name} does not load: {e:?}"));
-            (name, blob)
-        })
-        .collect()
-}
 
 // ---------------------------------------------------------------------------------------
 // A walker over the postcard layout of a blob body, recording where each field lies, so
@@ -692,7 +277,7 @@ const SPECIAL_F32: [f32; 16] = [
 
 fn special_u64(r: &mut Rng, near: usize) -> u64 {
     let near = near as u64;
-    match r.below(12) {
+    match r.index(12) {
         0 => 0,
         1 => 1,
         2 => 2,
@@ -711,51 +296,51 @@ fn special_u64(r: &mut Rng, near: usize) -> u64 {
 /// Applies one random mutation to a body (the blob without its CRC); returns its name.
 fn mutate_once(r: &mut Rng, body: &mut Vec<u8>, other: &[u8]) -> &'static str {
     let len = body.len();
-    match r.below(13) {
+    match r.index(13) {
         0 => {
-            let i = r.below(len * 8);
+            let i = r.index(len * 8);
             body[i / 8] ^= 1 << (i % 8);
             "bit-flip"
         }
         1 => {
-            let i = r.below(len);
+            let i = r.index(len);
             let x = r.byte();
             body[i] = r.pick(&[0x00, 0xff, x]);
             "byte-overwrite"
         }
         2 => {
-            body.truncate(r.below(len));
+            body.truncate(r.index(len));
             "truncate"
         }
         3 => {
             // Splice: a prefix of this blob and a suffix of another.
-            let a = r.below(len + 1);
-            let b = r.below(other.len() + 1);
+            let a = r.index(len + 1);
+            let b = r.index(other.len() + 1);
             body.truncate(a);
             body.extend_from_slice(&other[b..]);
             "splice"
         }
         4 => {
-            let i = r.below(len + 1);
-            let n = 1 + r.below(8);
+            let i = r.index(len + 1);
+            let n = 1 + r.index(8);
             let ins: Vec<u8> = (0..n).map(|_| r.byte()).collect();
             body.splice(i..i, ins);
             "insert"
         }
         5 => {
-            let i = r.below(len);
-            let n = (1 + r.below(8)).min(len - i);
+            let i = r.index(len);
+            let n = (1 + r.index(8)).min(len - i);
             body.drain(i..i + n);
             "delete"
         }
         _ => {
             // Structure-aware: a field of the (possibly already mutated) body.
             let Some(fs) = fields(body) else {
-                let i = r.below(len);
+                let i = r.index(len);
                 body[i] = r.byte();
                 return "byte-random";
             };
-            let f = fs[r.below(fs.len())];
+            let f = fs[r.index(fs.len())];
             match f {
                 Field::Varint { off, len: l } => {
                     let remaining = body.len() - off - l;
@@ -766,7 +351,7 @@ fn mutate_once(r: &mut Rng, body: &mut Vec<u8>, other: &[u8]) -> &'static str {
                 Field::Bytes { off, len: l, n } => {
                     // Resize a byte string consistently (length prefix and contents), so
                     // the blob still decodes and a count check must catch it.
-                    let new_n = match r.below(8) {
+                    let new_n = match r.index(8) {
                         0 => 0,
                         1 => n.saturating_sub(4),
                         2 => n + 4,
@@ -857,28 +442,21 @@ fn exercise(blob: &[u8], r: &mut Rng) -> Result<(), LoadError> {
     Ok(())
 }
 
+/// Drives [`Oracle`] with random states (wrong lengths, NaN, extremes) and budgets, six
+/// calls, with a reset halfway half the time (AAM keeps state).
 fn check_policy(policy: Policy<'_>, r: &mut Rng) {
     let sd = policy.state_dim();
-    let spaces: Vec<ActionSpace<'_>> = policy.actions().to_vec();
-    let max_bits = spaces.iter().map(|s| s.bits()).max().unwrap();
-    let kind = *policy.controller();
-    let blocks = policy.blocks();
-    let safe = policy.safe_action();
-    assert_eq!(safe.len(), spaces.len());
-    let mut ctl = Controller::new(policy);
-    // Bound the work of an exhaustive scan under an unlimited budget (its candidates
-    // times its query cost), so that a mutant with a million candidates stays quick.
-    let cap = ctl.budget_for(4096);
+    let mut oracle = Oracle::new(policy);
     for call in 0..6 {
         if call == 3 && r.chance(50) {
-            ctl.reset();
+            oracle.controller().reset();
         }
-        let state: Vec<f32> = match r.below(10) {
-            0 => (0..sd + 1 + r.below(3)).map(|_| 0.0).collect(),
+        let state: Vec<f32> = match r.index(10) {
+            0 => (0..sd + 1 + r.index(3)).map(|_| 0.0).collect(),
             1 if sd > 0 => (0..sd - 1).map(|_| 0.0).collect(),
             2 => {
                 let mut s: Vec<f32> = (0..sd).map(|_| 0.1).collect();
-                s[r.below(sd)] = r.pick(&[f32::NAN, f32::INFINITY, f32::NEG_INFINITY]);
+                s[r.index(sd)] = r.pick(&[f32::NAN, f32::INFINITY, f32::NEG_INFINITY]);
                 s
             }
             3 | 4 => (0..sd)
@@ -889,72 +467,14 @@ fn check_policy(policy: Policy<'_>, r: &mut Rng) {
                 .map(|_| (r.next() % 4001) as f32 / 1000.0 - 2.0)
                 .collect(),
         };
-        let mut budget = match r.below(6) {
+        let budget = match r.index(6) {
             0 => 0,
-            1 => r.below(500) as u32,
-            2 => ctl.budget_for(r.below(30) as u32),
+            1 => r.index(500) as u32,
+            2 => oracle.controller().budget_for(r.index(30) as u32),
             3 => r.next() as u32,
             _ => UNLIMITED,
         };
-        if matches!(kind, ControllerKind::Exhaustive { .. }) {
-            budget = budget.min(cap);
-        }
-        let mut clock = SimCounter::new();
-        let d = match ctl.decide(&state, budget, &mut clock) {
-            Ok(d) => d,
-            Err(e) => {
-                assert!(
-                    matches!(e, DecideError::StateLength | DecideError::NonFiniteState),
-                    "decide failed with {e:?} on a valid-length finite state {state:?}"
-                );
-                let bad_len = state.len() != sd;
-                assert!(
-                    bad_len || state.iter().any(|x| !x.is_finite()),
-                    "{e:?} for {state:?}"
-                );
-                continue;
-            }
-        };
-        assert_eq!(d.action.len(), spaces.len(), "action length");
-        for (a, s) in d.action.iter().zip(&spaces) {
-            assert!(
-                *a >= s.lo() && *a <= s.hi(),
-                "action {a} outside [{}, {}] ({kind:?}, state {state:?}, budget {budget})",
-                s.lo(),
-                s.hi()
-            );
-        }
-        assert!(d.bits <= MAX_BITS, "bits {}", d.bits);
-        match kind {
-            ControllerKind::Bas | ControllerKind::BasLevels => {
-                assert!(
-                    d.bits <= max_bits && d.queries == u32::from(d.bits),
-                    "{d:?}"
-                )
-            }
-            ControllerKind::BasSequential => {
-                let total: u32 = spaces.iter().map(|a| u32::from(a.bits())).sum();
-                assert!(d.bits <= max_bits && d.queries <= total, "{d:?}");
-                let per = ctl.bits_per_variable(&d);
-                assert_eq!(per.iter().map(|&b| u32::from(b)).sum::<u32>(), d.queries);
-            }
-            ControllerKind::Aam { .. } => assert!(d.bits <= 1 && d.queries <= 1, "{d:?}"),
-            ControllerKind::Discrete { .. } => {
-                assert!(u32::from(d.bits) <= 1 + blocks.ilog2(), "{d:?}")
-            }
-            ControllerKind::Exhaustive { .. } => assert!(d.bits <= 20, "{d:?}"),
-        }
-        if budget == 0 {
-            assert_eq!(d.queries, 0);
-        }
-        // The budget contract, with the model's own counter.
-        if budget != UNLIMITED {
-            assert!(
-                clock.cycles() <= budget.max(ctl.decide_cycles()),
-                "spent {} of {budget}",
-                clock.cycles()
-            );
-        }
+        oracle.decide(&state, budget);
     }
 }
 
@@ -1105,7 +625,7 @@ fn mutated_blobs_never_panic_and_decide_in_range() {
     let start = Instant::now();
     for i in 0..total {
         let k = i % bodies.len();
-        let other = &bodies[r.below(bodies.len())];
+        let other = &bodies[r.index(bodies.len())];
         let mut body = bodies[k].clone();
         let mut names = Vec::new();
         for _ in 0..1 + usize::from(r.chance(30)) + usize::from(r.chance(10)) {
@@ -1126,8 +646,8 @@ fn mutated_blobs_never_panic_and_decide_in_range() {
         } else {
             // Raw mutation of the whole blob, trailer included.
             let mut b = seeds[k].1.clone();
-            let j = r.below(b.len());
-            b[j] ^= 1 << r.below(8);
+            let j = r.index(b.len());
+            b[j] ^= 1 << r.index(8);
             names = vec!["raw-bit-flip"];
             b
         };

@@ -10,10 +10,7 @@ use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::sync::mpsc::{self, Receiver};
 use std::time::Duration;
 
-use bas_runtime::{
-    ActionSpec, BasisSpec, Controller, ControllerSpec, MathKernel, Policy, PolicySpec, SimCounter,
-    SkewSpec, UNLIMITED,
-};
+use bas_runtime::{Controller, Policy, SimCounter, UNLIMITED};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -242,44 +239,9 @@ fn budget_and_with_bits() {
 /// Two action variables in [-1, 1] at 4 and 6 bits whose search ends on the grid point
 /// nearest the state (each variable is increased exactly while it is below its target).
 fn tracking2_blob() -> Vec<u8> {
-    let n = 2;
-    let inputs = 2 * n;
-    let mut weights = Vec::new();
-    for c in 0..(1 << n) {
-        let mut w = vec![0.0f32; inputs];
-        for j in 0..n {
-            let sign = if c & (1 << j) != 0 { 1.0 } else { -1.0 };
-            w[j] = sign;
-            w[n + j] = -sign;
-        }
-        weights.extend(w);
-    }
-    PolicySpec {
-        domain: "tracking".into(),
-        state_dim: n as u8,
-        discount: 0.9,
-        kernel: MathKernel::Exact,
-        actions: [4u8, 6]
-            .iter()
-            .map(|&bits| ActionSpec {
-                lo: -1.0,
-                hi: 1.0,
-                bits,
-                skew: SkewSpec::Linear,
-            })
-            .collect(),
-        normalise: vec![(0.0, 1.0); inputs],
-        basis: BasisSpec::Poly {
-            inputs: inputs as u8,
-            terms: (0..inputs)
-                .map(|i| (0..inputs).map(|j| u8::from(i == j)).collect())
-                .collect(),
-        },
-        controller: ControllerSpec::Bas,
-        weights,
-    }
-    .to_blob()
-    .unwrap()
+    bas_runtime::testkit::tracking_bas(&[4, 6])
+        .to_blob()
+        .unwrap()
 }
 
 #[test]

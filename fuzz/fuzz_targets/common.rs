@@ -2,9 +2,9 @@
 //! decision against the contract.
 
 use bas_runtime::blob::crc32;
-use bas_runtime::{
-    Controller, ControllerKind, DecideError, Policy, SimCounter, MAX_BITS, UNLIMITED,
-};
+use bas_runtime::testkit::Oracle;
+pub use bas_runtime::testkit::Rng;
+use bas_runtime::{Policy, UNLIMITED};
 
 /// One input of the `load_and_decide` target, also replayed on stable by
 /// `bas-runtime/tests/fuzz_corpus.rs`: 16 control bytes, then the blob. Control byte 0,
@@ -38,26 +38,6 @@ pub fn load_and_decide(data: &[u8]) {
     drive(policy, &mut Rng(u64::from_le_bytes(seed)), calls);
 }
 
-/// splitmix64, seeded from the fuzz input.
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    pub fn below(&mut self, n: u64) -> u64 {
-        if n == 0 {
-            0
-        } else {
-            self.next() % n
-        }
-    }
-}
-
 pub const SPECIAL: [f32; 16] = [
     f32::NAN,
     f32::INFINITY,
@@ -78,22 +58,16 @@ pub const SPECIAL: [f32; 16] = [
 ];
 
 /// Calls `decide` `calls` times with states and budgets drawn from `r` (NaN, infinities,
-/// huge values, wrong lengths; budgets 0, small, `UNLIMITED`, random) and checks each
-/// decision: action inside every range, bits within the controller's limit, typed
-/// errors only for bad states, a deterministic answer for the stateless controllers.
+/// huge values, wrong lengths; budgets 0, small, `UNLIMITED`, random), every decision
+/// checked against the contract by [`Oracle`] (action inside every range, bits within
+/// the controller's limit, typed errors only for bad states, the budget kept, a
+/// deterministic answer for the stateless controllers).
 pub fn drive(policy: Policy<'_>, r: &mut Rng, calls: usize) {
     let sd = policy.state_dim();
-    let spaces = policy.actions().to_vec();
-    let max_bits = spaces.iter().map(|s| s.bits()).max().unwrap_or(0);
-    let kind = *policy.controller();
-    let blocks = policy.blocks() as u32;
-    let mut ctl = Controller::new(policy);
-    // An exhaustive scan under an unlimited budget may make 2^20 queries; cap the work
-    // per call so that a slow input is not mistaken for a hang.
-    let cap = ctl.budget_for(4096);
-    for call in 0..calls {
+    let mut oracle = Oracle::new(policy);
+    for _ in 0..calls {
         if r.below(8) == 0 {
-            ctl.reset();
+            oracle.controller().reset();
         }
         let len = match r.below(16) {
             0 => 0,
@@ -108,64 +82,13 @@ pub fn drive(policy: Policy<'_>, r: &mut Rng, calls: usize) {
                 _ => (r.below(8001) as f32 - 4000.0) / 1000.0,
             })
             .collect();
-        let mut budget = match r.below(6) {
+        let budget = match r.below(6) {
             0 => 0,
             1 => r.below(1000) as u32,
-            2 => ctl.budget_for(r.below(32) as u32),
+            2 => oracle.controller().budget_for(r.below(32) as u32),
             3 => r.next() as u32,
             _ => UNLIMITED,
         };
-        if matches!(kind, ControllerKind::Exhaustive { .. }) {
-            budget = budget.min(cap);
-        }
-        let mut clock = SimCounter::new();
-        let d = match ctl.decide(&state, budget, &mut clock) {
-            Ok(d) => d,
-            Err(e) => {
-                let bad = state.len() != sd || state.iter().any(|x| !x.is_finite());
-                assert!(bad, "decide: {e:?} for a good state {state:?}");
-                assert!(
-                    matches!(e, DecideError::StateLength | DecideError::NonFiniteState),
-                    "{e:?}"
-                );
-                continue;
-            }
-        };
-        assert_eq!(d.action.len(), spaces.len());
-        for (a, s) in d.action.iter().zip(&spaces) {
-            assert!(
-                *a >= s.lo() && *a <= s.hi(),
-                "call {call}: action {a} outside [{}, {}] ({kind:?}, state {state:?}, budget {budget})",
-                s.lo(),
-                s.hi()
-            );
-        }
-        assert!(d.bits <= MAX_BITS);
-        match kind {
-            ControllerKind::Bas | ControllerKind::BasLevels => {
-                assert!(d.bits <= max_bits && d.queries == d.bits as u32, "{d:?}")
-            }
-            ControllerKind::BasSequential => {
-                let total: u32 = spaces.iter().map(|s| s.bits() as u32).sum();
-                assert!(d.bits <= max_bits && d.queries <= total, "{d:?}")
-            }
-            ControllerKind::Aam { .. } => assert!(d.bits <= 1 && d.queries <= 1, "{d:?}"),
-            ControllerKind::Discrete { .. } => {
-                assert!(d.bits as u32 <= 1 + blocks.ilog2(), "{d:?}")
-            }
-            ControllerKind::Exhaustive { .. } => assert!(d.bits <= 20, "{d:?}"),
-        }
-        if budget != UNLIMITED {
-            assert!(
-                clock.cycles() <= budget.max(ctl.decide_cycles()),
-                "spent {} of {budget}",
-                clock.cycles()
-            );
-        }
-        if !matches!(kind, ControllerKind::Aam { .. }) {
-            let again = ctl.decide(&state, budget, &mut SimCounter::new());
-            // Bit-identical (NaN-free: actions are clamped into finite ranges).
-            assert_eq!(again.as_ref().ok(), Some(&d), "not deterministic");
-        }
+        oracle.decide(&state, budget);
     }
 }

@@ -30,9 +30,14 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use bas_runtime::basis::RbfKernel;
+use bas_runtime::testkit::firmware::{
+    bicycle_trees_sequential, car_compact_trees, car_compact_trees_of, car_trees,
+    double_integrator, pendulum, random_weights,
+};
+use bas_runtime::testkit::Rng;
 use bas_runtime::{
-    ActionSpec, BasisSpec, Controller, ControllerSpec, CostModel, Decision, MathKernel, Policy,
-    PolicySpec, SimCounter, SkewSpec, TreeNodeSpec, UNLIMITED,
+    BasisSpec, Controller, ControllerSpec, CostModel, Decision, MathKernel, Policy, PolicySpec,
+    SimCounter, UNLIMITED,
 };
 
 const TARGET: &str = "thumbv7em-none-eabihf";
@@ -408,215 +413,7 @@ fn firmware_matches_host_bit_for_bit() {
 }
 
 // ---------------------------------------------------------------------------------------
-// The generated blobs and states.
-
-/// A deterministic generator (SplitMix64).
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[lo, hi)`, rounded to 3 decimals so the files read well.
-    fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
-        let u = (self.next() >> 40) as f32 / (1u64 << 24) as f32;
-        ((lo + (hi - lo) * u) * 1000.0).round() / 1000.0
-    }
-}
-
-fn linear(lo: f32, hi: f32, bits: u8) -> ActionSpec {
-    ActionSpec {
-        lo,
-        hi,
-        bits,
-        skew: SkewSpec::Linear,
-    }
-}
-
-fn weights(seed: u64, n: usize) -> Vec<f32> {
-    let mut r = Rng(seed);
-    (0..n).map(|_| r.uniform(-1.0, 1.0)).collect()
-}
-
-/// The paper's pendulum architecture: a 3x3(x3) grid of the distance kernel plus a
-/// constant, over (theta, omega[, force]).
-fn pendulum(bits: u8, kernel: MathKernel, controller: ControllerSpec, seed: u64) -> PolicySpec {
-    let with_action = !matches!(controller, ControllerSpec::Discrete { .. });
-    let inputs = if with_action { 3 } else { 2 };
-    let features = 1 + 3usize.pow(inputs as u32);
-    let blocks = controller.blocks(&[linear(-50.0, 50.0, bits)]);
-    let mut normalise = vec![(0.0, std::f32::consts::FRAC_PI_2), (0.0, 2.0)];
-    if with_action {
-        normalise.push((0.0, 50.0));
-    }
-    PolicySpec {
-        domain: "pendulum".into(),
-        state_dim: 2,
-        discount: 0.95,
-        kernel,
-        actions: vec![linear(-50.0, 50.0, bits)],
-        normalise,
-        basis: BasisSpec::Rbf {
-            constant: true,
-            kernel: RbfKernel::Distance,
-            sigma: 1.0,
-            levels: vec![vec![-1.0, 0.0, 1.0]; inputs],
-        },
-        controller,
-        weights: weights(seed, features * blocks),
-    }
-}
-
-/// The double integrator's BAS policy over the paper's 12 monomials of (p, v, a).
-fn double_integrator() -> PolicySpec {
-    // 1, p, v, a, p^2 a, v^2 a, a^2, pv, pa, va, a^2 p, a^2 v
-    let terms = vec![
-        vec![0, 0, 0],
-        vec![1, 0, 0],
-        vec![0, 1, 0],
-        vec![0, 0, 1],
-        vec![2, 0, 1],
-        vec![0, 2, 1],
-        vec![0, 0, 2],
-        vec![1, 1, 0],
-        vec![1, 0, 1],
-        vec![0, 1, 1],
-        vec![1, 0, 2],
-        vec![0, 1, 2],
-    ];
-    PolicySpec {
-        domain: "double-integrator".into(),
-        state_dim: 2,
-        discount: 0.98,
-        kernel: MathKernel::Exact,
-        actions: vec![linear(-1.0, 1.0, 8)],
-        normalise: vec![(0.0, 1.0); 3],
-        basis: BasisSpec::Poly { inputs: 3, terms },
-        controller: ControllerSpec::Bas,
-        weights: weights(7, 24),
-    }
-}
-
-/// A BAS tree ensemble over the car on the hill's (p, v, a): 10 trees per block, depth
-/// up to 9 splits, as extremely randomised trees would grow.
-fn car_trees() -> PolicySpec {
-    fn grow(r: &mut Rng, depth: u32, nodes: &mut Vec<TreeNodeSpec>) {
-        let split = depth < 3 || (depth < 9 && r.next() % 100 < 80);
-        if !split {
-            nodes.push(TreeNodeSpec {
-                feature: None,
-                value: r.uniform(-1.0, 1.0),
-                right: 0,
-            });
-            return;
-        }
-        let at = nodes.len();
-        nodes.push(TreeNodeSpec {
-            feature: Some((r.next() % 3) as u16),
-            value: r.uniform(-1.0, 1.0),
-            right: 0,
-        });
-        grow(r, depth + 1, nodes);
-        nodes[at].right = nodes.len() as u32;
-        grow(r, depth + 1, nodes);
-    }
-    let mut r = Rng(11);
-    let (mut roots, mut nodes) = (Vec::new(), Vec::new());
-    for _ in 0..2 * 10 {
-        roots.push(nodes.len() as u32);
-        grow(&mut r, 0, &mut nodes);
-    }
-    PolicySpec {
-        domain: "car-on-hill".into(),
-        state_dim: 2,
-        discount: 0.95,
-        kernel: MathKernel::Exact,
-        actions: vec![linear(-4.0, 4.0, 8)],
-        normalise: vec![(0.0, 1.0), (0.0, 2.0), (0.0, 4.0)],
-        basis: BasisSpec::Trees {
-            inputs: 3,
-            trees_per_block: 10,
-            roots,
-            nodes,
-        },
-        controller: ControllerSpec::Bas,
-        weights: vec![],
-    }
-}
-
-/// [`car_trees`]'s shape in the compact encoding (format 2): 10 trees per block grown
-/// the same way, thresholds as random codes of `[-1, 1]` grids, `u16` leaf codes, so
-/// the firmware walks the compact layout's implicit left children and leaf counts.
-fn car_compact_trees() -> PolicySpec {
-    car_compact_trees_of(ControllerSpec::Bas, 2, 10, 12)
-}
-
-/// Random compact trees over the car's inputs: `blocks` blocks of `per_block` trees for
-/// `controller`, drawn from `seed`.
-fn car_compact_trees_of(
-    controller: ControllerSpec,
-    blocks: usize,
-    per_block: u16,
-    seed: u64,
-) -> PolicySpec {
-    use bas_runtime::{CompactLeavesSpec, CompactSplitSpec};
-    fn grow(
-        r: &mut Rng,
-        depth: u32,
-        splits: &mut Vec<CompactSplitSpec>,
-        codes: &mut Vec<u16>,
-        base: (usize, usize),
-    ) -> (bool, u32) {
-        let split = depth < 3 || (depth < 9 && r.next() % 100 < 80);
-        if !split {
-            codes.push(r.next() as u16);
-            return (true, (codes.len() - 1 - base.1) as u32);
-        }
-        let s = splits.len();
-        splits.push(CompactSplitSpec {
-            feature: (r.next() % 3) as u8,
-            threshold: r.next() as u16,
-            left_leaf: false,
-            right_leaf: false,
-            right: 0,
-        });
-        let (left_leaf, _) = grow(r, depth + 1, splits, codes, base);
-        let (right_leaf, right) = grow(r, depth + 1, splits, codes, base);
-        splits[s].left_leaf = left_leaf;
-        splits[s].right_leaf = right_leaf;
-        splits[s].right = right;
-        (false, (s - base.0) as u32)
-    }
-    let mut r = Rng(seed);
-    let (mut roots, mut splits, mut codes) = (Vec::new(), Vec::new(), Vec::new());
-    for _ in 0..blocks * usize::from(per_block) {
-        roots.push(splits.len() as u32);
-        let base = (splits.len(), codes.len());
-        grow(&mut r, 0, &mut splits, &mut codes, base);
-    }
-    let step = 2.0 / 65535.0;
-    PolicySpec {
-        basis: BasisSpec::CompactTrees {
-            inputs: 3,
-            trees_per_block: per_block,
-            index_bytes: 2,
-            grid: vec![(-1.0, step); 3],
-            roots,
-            splits,
-            leaves: CompactLeavesSpec::U16 {
-                offset: -1.0,
-                scale: step,
-                codes,
-            },
-        },
-        controller,
-        ..car_trees()
-    }
-}
+// The generated blobs and states (the builders are `bas_runtime::testkit::firmware`'s).
 
 /// The bicycle's shipped architecture (`bas-trainer/specs/bicycle.toml`) with `bits` per
 /// variable, controller `controller` (`bas`, `bas-seq`, `discrete:3`) and arbitrary
@@ -628,57 +425,8 @@ fn bicycle(controller: &str, bits: u8, seed: u64) -> PolicySpec {
     problem.set_bits(bits);
     let mut spec = problem.template().unwrap().spec;
     let n = spec.weights.len();
-    spec.weights = weights(seed, n);
+    spec.weights = random_weights(seed, n);
     spec
-}
-
-/// Sequential BAS trees over the bicycle's 4 states and 2 actions: 4 blocks of 5 trees.
-fn bicycle_trees_sequential() -> PolicySpec {
-    let mut p = car_trees();
-    let mut r = Rng(13);
-    let (mut roots, mut nodes) = (Vec::new(), Vec::new());
-    fn grow(r: &mut Rng, depth: u32, nodes: &mut Vec<TreeNodeSpec>) {
-        if depth >= 2 && (depth >= 7 || r.next() % 100 < 30) {
-            nodes.push(TreeNodeSpec {
-                feature: None,
-                value: r.uniform(-1.0, 1.0),
-                right: 0,
-            });
-            return;
-        }
-        let at = nodes.len();
-        nodes.push(TreeNodeSpec {
-            feature: Some((r.next() % 6) as u16),
-            value: r.uniform(-1.0, 1.0),
-            right: 0,
-        });
-        grow(r, depth + 1, nodes);
-        nodes[at].right = nodes.len() as u32;
-        grow(r, depth + 1, nodes);
-    }
-    for _ in 0..4 * 5 {
-        roots.push(nodes.len() as u32);
-        grow(&mut r, 0, &mut nodes);
-    }
-    p.domain = "bicycle".into();
-    p.state_dim = 4;
-    p.actions = vec![linear(-2.0, 2.0, 6), linear(-0.02, 0.02, 6)];
-    p.normalise = vec![
-        (0.0, 0.2),
-        (0.0, 2.0),
-        (0.0, 1.4),
-        (0.0, 8.0),
-        (0.0, 2.0),
-        (0.0, 0.02),
-    ];
-    p.basis = BasisSpec::Trees {
-        inputs: 6,
-        trees_per_block: 5,
-        roots,
-        nodes,
-    };
-    p.controller = ControllerSpec::BasSequential;
-    p
 }
 
 /// Every generated blob, by manifest name.
@@ -764,14 +512,14 @@ fn generated() -> Vec<(String, PolicySpec)> {
             sigma: 1.0,
             levels: vec![grid; 3],
         };
-        p.weights = weights(6, 2 * (1 + levels.pow(3)));
+        p.weights = random_weights(6, 2 * (1 + levels.pow(3)));
         out.push((format!("calib-grid{levels}-bas8-exact"), p));
     }
     let mut p = double_integrator();
     if let BasisSpec::Poly { terms, .. } = &mut p.basis {
         terms.truncate(4);
     }
-    p.weights = weights(8, 8);
+    p.weights = random_weights(8, 8);
     out.push(("calib-poly4-bas8-exact".into(), p));
     // 4 state variables, 27 centres over 5 inputs (two inputs with a single level).
     let mut p = pendulum(8, MathKernel::Exact, ControllerSpec::Bas, 9);

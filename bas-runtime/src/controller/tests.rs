@@ -443,6 +443,34 @@ fn zero_budget_returns_the_centre() {
     }
 }
 
+/// Every kind's decisions keep the contract ([`testkit::Oracle`]) over states inside,
+/// at and beyond the plants' ranges, bad states included, under budgets from zero to
+/// unlimited.
+#[test]
+fn every_kind_keeps_the_decision_contract() {
+    for spec in testkit::all() {
+        let blob = spec.to_blob().unwrap();
+        let policy = Policy::new_checked(&blob).unwrap();
+        let sd = policy.state_dim();
+        let mut oracle = testkit::Oracle::new(policy);
+        let budgets = [0, 1, oracle.controller().budget_for(1), 5_000, UNLIMITED];
+        for (i, x) in [-2.0f32, -0.3, 0.0, 0.7, 1.0e6, f32::NAN]
+            .into_iter()
+            .enumerate()
+        {
+            let state: Vec<f32> = (0..sd).map(|j| x * (1.0 + j as f32)).collect();
+            for budget in budgets {
+                let d = oracle.decide(&state, budget);
+                assert_eq!(d.is_some(), !x.is_nan(), "{} {state:?}", spec.domain);
+            }
+            assert!(oracle.decide(&state[1..], UNLIMITED).is_none());
+            if i == 3 {
+                oracle.controller().reset();
+            }
+        }
+    }
+}
+
 #[test]
 fn bad_states_are_typed_errors() {
     let blob = testkit::pendulum_bas(8, MathKernel::Exact)

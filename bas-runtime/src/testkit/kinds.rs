@@ -1,44 +1,26 @@
-//! Policies of every controller and basis kind, for the unit tests.
+//! Small policies of every controller and basis kind whose decisions are known in
+//! closed form (tracking a target, acting with the sign of the state), for the unit
+//! tests.
 
-#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
-
-extern crate std;
 use std::vec;
 use std::vec::Vec;
 
 use crate::basis::RbfKernel;
 use crate::blob::{
-    ActionSpec, BasisSpec, CompactLeavesSpec, CompactSplitSpec, ControllerSpec, PolicySpec,
-    SkewSpec, TreeNodeSpec,
+    BasisSpec, CompactLeavesSpec, CompactSplitSpec, ControllerSpec, PolicySpec, SkewSpec,
+    TreeNodeSpec,
 };
 use crate::MathKernel;
 
-fn linear(lo: f32, hi: f32, bits: u8) -> ActionSpec {
-    ActionSpec {
-        lo,
-        hi,
-        bits,
-        skew: SkewSpec::Linear,
-    }
-}
+use super::{linear, pattern_weights};
 
-/// The paper's pendulum architecture with arbitrary weights.
+/// The paper's pendulum architecture ([`firmware::pendulum`](super::firmware::pendulum)'s
+/// BAS) with fixed [`pattern_weights`].
 pub fn pendulum_bas(bits: u8, kernel: MathKernel) -> PolicySpec {
+    let p = super::firmware::pendulum(bits, kernel, ControllerSpec::Bas, 0);
     PolicySpec {
-        domain: "pendulum".into(),
-        state_dim: 2,
-        discount: 0.95,
-        kernel,
-        actions: vec![linear(-50.0, 50.0, bits)],
-        normalise: vec![(0.0, core::f32::consts::FRAC_PI_2), (0.0, 2.0), (0.0, 50.0)],
-        basis: BasisSpec::Rbf {
-            constant: true,
-            kernel: RbfKernel::Distance,
-            sigma: 1.0,
-            levels: vec![vec![-1.0, 0.0, 1.0]; 3],
-        },
-        controller: ControllerSpec::Bas,
-        weights: (0..56).map(|i| ((i * 7 % 11) as f32 - 5.0) * 0.1).collect(),
+        weights: pattern_weights(p.weights.len()),
+        ..p
     }
 }
 
