@@ -22,7 +22,15 @@
 
 #![no_std]
 #![warn(missing_docs)]
-#![deny(unsafe_op_in_unsafe_fn)]
+// No panic path on the target, and every unsafe block says why it is sound.
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable,
+    clippy::undocumented_unsafe_blocks
+)]
 
 // Hosted targets: a staticlib needs a panic handler and the C runtime's start-up, which
 // std provides; nothing in this crate uses std otherwise (it is `no_std` on every

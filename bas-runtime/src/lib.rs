@@ -2,6 +2,14 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+// No panic path on the target: what could panic is refused at compile time.
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 // `!(a < b)` is how this crate rejects NaN along with out-of-order values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
