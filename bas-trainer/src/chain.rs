@@ -11,7 +11,7 @@
 use bas_runtime::trainer_support::PolicyValues;
 use bas_runtime::Policy;
 
-use crate::dataset::input;
+use crate::dataset::{discrete, input, LinearData, Template};
 use crate::problem::Problem;
 use crate::samples::{Samples, Transition};
 
@@ -92,4 +92,19 @@ pub fn values(blob: &[u8], s: u8) -> [f64; 2] {
     let mut out = [0f32; 2];
     p.block_values(&z[..p.inputs()], &mut out);
     out.map(f64::from)
+}
+
+/// The chain's template under [`POLY`] and `learner`, and its discrete learning data from
+/// every (state, action) once; with `terminal_last` the last transition is terminal.
+pub fn linear_data(learner: &str, terminal_last: bool) -> (Template, LinearData) {
+    let t = problem(POLY, learner).template().unwrap();
+    let mut s = samples(1);
+    s.rows[3].terminal = terminal_last;
+    let d = discrete(&s, &t, GAMMA).unwrap();
+    (t, d)
+}
+
+/// [`values`] at both states: `[[Q(0, left), Q(0, right)], [Q(1, left), Q(1, right)]]`.
+pub fn table(blob: &[u8]) -> [[f64; 2]; 2] {
+    [values(blob, 0), values(blob, 1)]
 }

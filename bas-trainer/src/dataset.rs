@@ -524,12 +524,7 @@ mod test {
 
     #[test]
     fn discrete_data_of_the_chain_by_hand() {
-        let t = chain::problem(chain::POLY, "kind = \"lspi\"")
-            .template()
-            .unwrap();
-        let mut samples = chain::samples(1);
-        samples.rows[3].terminal = true;
-        let d = discrete(&samples, &t, GAMMA).unwrap();
+        let (_, d) = chain::linear_data("kind = \"lspi\"", true);
         // s in [0, 1] is normalised to [-1, 1]; the features are (1, z).
         let phi = |s: f32| vec![1.0, 2.0 * s - 1.0];
         assert_eq!((d.features, d.blocks, d.len()), (2, 2, 4));
@@ -548,12 +543,7 @@ mod test {
 
     #[test]
     fn greedy_next_takes_the_larger_allowed_block_and_zero_at_the_end() {
-        let t = chain::problem(chain::POLY, "kind = \"lspi\"")
-            .template()
-            .unwrap();
-        let mut samples = chain::samples(1);
-        samples.rows[3].terminal = true;
-        let d = discrete(&samples, &t, GAMMA).unwrap();
+        let (t, d) = chain::linear_data("kind = \"lspi\"", true);
         // Left: 1 everywhere; right: 3 z, so -3 at state 0 and 3 at state 1.
         let next = d.greedy_next(&t, &[1.0, 0.0, 0.0, 3.0]).unwrap();
         assert_eq!(next.block, [0, 1, 0, 0]);

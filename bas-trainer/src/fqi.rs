@@ -1053,7 +1053,6 @@ pub fn export_trees(
 mod test {
     use super::*;
     use crate::chain::{self, GAMMA};
-    use crate::dataset::discrete;
     use crate::progress::Silent;
 
     fn close(got: [[f64; 2]; 2], want: impl Fn(u8, bool) -> f64, tol: f64) {
@@ -1070,17 +1069,13 @@ mod test {
     }
 
     fn least_squares(iterations: usize) -> [[f64; 2]; 2] {
-        let t = chain::problem(chain::POLY, "kind = \"fqi\"")
-            .template()
-            .unwrap();
-        let d = discrete(&chain::samples(1), &t, GAMMA).unwrap();
+        let (t, d) = chain::linear_data("kind = \"fqi\"", false);
         let cfg = FqiConfig {
             iterations,
             ..FqiConfig::default()
         };
         let (w, _) = fqi_least_squares(&d, &t, &cfg, &Silent).unwrap();
-        let blob = t.blob_with(&w).unwrap();
-        [chain::values(&blob, 0), chain::values(&blob, 1)]
+        chain::table(&t.blob_with(&w).unwrap())
     }
 
     #[test]
@@ -1115,8 +1110,7 @@ mod test {
             assert_eq!(report.iterations, k);
             let blob = spec.to_blob().unwrap();
             // Every leaf holds one sample: the regression is exact, up to f32.
-            let got = [chain::values(&blob, 0), chain::values(&blob, 1)];
-            close(got, |s, r| chain::q(k, s, r), 1e-6);
+            close(chain::table(&blob), |s, r| chain::q(k, s, r), 1e-6);
         }
     }
 }

@@ -254,22 +254,17 @@ pub fn lspi(
 #[cfg(test)]
 mod test {
     use super::*;
-    use crate::chain::{self, GAMMA};
-    use crate::dataset::discrete;
+    use crate::chain;
     use crate::progress::Silent;
 
     fn learn(iterations: usize) -> [[f64; 2]; 2] {
-        let t = chain::problem(chain::POLY, "kind = \"lspi\"")
-            .template()
-            .unwrap();
-        let d = discrete(&chain::samples(1), &t, GAMMA).unwrap();
+        let (t, d) = chain::linear_data("kind = \"lspi\"", false);
         let cfg = LspiConfig {
             max_iterations: iterations,
             ..LspiConfig::default()
         };
         let (w, _) = lspi(&d, &t, &cfg, &Silent).unwrap();
-        let blob = t.blob_with(&w).unwrap();
-        [chain::values(&blob, 0), chain::values(&blob, 1)]
+        chain::table(&t.blob_with(&w).unwrap())
     }
 
     fn close(got: [[f64; 2]; 2], want: [[f64; 2]; 2]) {
