@@ -291,9 +291,8 @@ fn join(a: &Forest, b: &Forest) -> Forest {
 /// a-priori bounds (the rewards over `1 - gamma`), since one leaf code serves every
 /// level. With `cfg.double` each target is the double estimate: each half of a block's
 /// trees picks the best next choice and the other half values it.
-/// Both paths, and compact trees, bootstrap from the runtime's own evaluation of the
-/// blob; only the paper's scheme over wide trees keeps the trainer's `f64` walk
-/// (`Forest::predict_rows`), so that its published results stay.
+/// Every scheme and encoding bootstraps from the runtime's own evaluation of the blob,
+/// so the values FQI learns from are those the deployed policy computes.
 pub fn fqi_trees(
     d: &TreeData,
     t: &Template,
@@ -358,7 +357,6 @@ pub fn fqi_trees(
     } else {
         std::iter::once(0..d.blocks).collect()
     };
-    let legacy = encoding == TreeEncoding::Wide && !backward && !cfg.double;
     let grid = (encoding != TreeEncoding::Wide).then(|| Coding::grid_of(&d.z, k));
     // One leaf code for the whole sweep: the values' a-priori bounds.
     let fixed_leaves = match (&grid, encoding, backward) {
@@ -423,11 +421,7 @@ pub fn fqi_trees(
                 .collect();
             // Targets from the current forests (Q_0 = 0): the previous iteration's, or
             // this one's for the levels a backward sweep has refitted.
-            let best = if legacy {
-                legacy_best(d, &forests, &fit_rows)
-            } else {
-                next_best(d, &models, group, &fit_rows, cfg.double)?
-            };
+            let best = next_best(d, &models, group, &fit_rows, cfg.double)?;
             for (&i, b) in fit_rows.iter().zip(best) {
                 y[i] = d.reward[i] + d.discount[i] * b;
             }
@@ -467,16 +461,14 @@ pub fn fqi_trees(
                     seed_b,
                 )?);
             }
-            if !legacy {
-                for gi in range.start / group..range.end / group {
-                    models[gi] = Some(group_blob(
-                        t,
-                        &forests[gi * group..(gi + 1) * group],
-                        levels,
-                        per_block,
-                        coding.as_ref(),
-                    )?);
-                }
+            for gi in range.start / group..range.end / group {
+                models[gi] = Some(group_blob(
+                    t,
+                    &forests[gi * group..(gi + 1) * group],
+                    levels,
+                    per_block,
+                    coding.as_ref(),
+                )?);
             }
         }
         let scale = 1.0 + y.iter().fold(0f64, |m, v| m.max(v.abs()));
@@ -730,39 +722,6 @@ fn double_estimate(p: &Policy<'_>, z: &[f32], mask: u64) -> f64 {
         (Some(ca), Some(cb)) => 0.5 * (b[ca] + a[cb]),
         _ => 0.0,
     }
-}
-
-/// The paper's scheme over wide trees: each row's best allowed next value by the
-/// trainer's `f64` walk of the forests (`None`: 0).
-fn legacy_best(d: &TreeData, forests: &[Option<Forest>], rows: &[usize]) -> Vec<f64> {
-    let k = d.inputs;
-    let z: Vec<f32> = rows
-        .iter()
-        .flat_map(|&i| d.z_next[i * k..(i + 1) * k].iter().copied())
-        .collect();
-    let values: Vec<Option<Vec<f32>>> = forests
-        .iter()
-        .map(|f| f.as_ref().map(|f| f.predict_rows(&z, k)))
-        .collect();
-    rows.iter()
-        .enumerate()
-        .map(|(r, &i)| {
-            if d.discount[i] == 0.0 {
-                return 0.0;
-            }
-            let mut best = f64::NEG_INFINITY;
-            for (b, v) in values.iter().enumerate() {
-                if d.allowed[i] & (1 << b) != 0 {
-                    best = best.max(v.as_ref().map_or(0.0, |v| v[r] as f64));
-                }
-            }
-            if best.is_finite() {
-                best
-            } else {
-                0.0
-            }
-        })
-        .collect()
 }
 
 /// A tree of `leaves` leaves (at least 1), as balanced as it gets, in pre-order from

@@ -50,11 +50,12 @@ pub struct Samples {
 /// How random training actions are drawn: uniformly from the controller's action set.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ActionSet {
-    /// Each variable uniformly from `levels` evenly spaced values including both ends
-    /// (the `2^N` BAS grid, or an exhaustive controller's `K`).
+    /// Each variable uniformly from its own grid: the `2^N` values of a BAS search, or
+    /// an exhaustive controller's `K`, as the runtime's `ActionSpace::value_of` gives
+    /// them (skew included), so that every drawn action is one the controller can take.
     Grid {
-        /// `(lo, hi, levels)` per variable.
-        vars: Vec<(f64, f64, u32)>,
+        /// The grid's values, per variable (at least one each).
+        vars: Vec<Vec<f64>>,
     },
     /// Uniformly one of these action vectors (a discrete controller's set).
     Listed(Vec<Vec<f64>>),
@@ -65,16 +66,10 @@ impl ActionSet {
         out.clear();
         match self {
             ActionSet::Grid { vars } => {
-                for &(lo, hi, levels) in vars {
+                for values in vars {
+                    let levels = u32::try_from(values.len()).unwrap_or(u32::MAX);
                     let k = rng.random_range(0..levels.max(1));
-                    let v = if levels <= 1 {
-                        0.5 * (lo + hi)
-                    } else if k + 1 == levels {
-                        hi
-                    } else {
-                        lo + (hi - lo) * k as f64 / (levels - 1) as f64
-                    };
-                    out.push(v);
+                    out.push(values.get(k as usize).copied().unwrap_or_default());
                 }
             }
             ActionSet::Listed(list) => {
@@ -324,8 +319,11 @@ mod test {
 
     fn grid(plant: &dyn Plant, bits: u8) -> ActionSet {
         let (lo, hi) = plant.action_range(0);
+        let n = 1u32 << bits;
         ActionSet::Grid {
-            vars: vec![(lo, hi, 1 << bits)],
+            vars: vec![(0..n)
+                .map(|k| lo + (hi - lo) * f64::from(k) / f64::from(n - 1))
+                .collect()],
         }
     }
 

@@ -74,7 +74,9 @@ impl TrainConfig {
 
     /// Random training actions drawn uniformly from the controller's action set.
     pub fn action_set(&self) -> Result<ActionSet> {
-        Ok(action_set_of(&self.template()?.spec))
+        let t = self.template()?;
+        let set = action_set_of(&t.spec, &t.policy());
+        Ok(set)
     }
 
     /// The discount learning uses.
@@ -110,8 +112,19 @@ impl TrainConfig {
     }
 }
 
-/// The action set of a policy's controller.
-pub fn action_set_of(spec: &PolicySpec) -> ActionSet {
+/// The action set of a policy's controller: `spec`'s listed actions, or each variable's
+/// grid as `policy` (the same spec, loaded) computes it.
+pub fn action_set_of(spec: &PolicySpec, policy: &Policy<'_>) -> ActionSet {
+    // Each variable's values as its controller computes them: the search's grid, or the
+    // exhaustive scan's `per_dim` positions.
+    let value = |a: &ActionSpace<'_>, k: u32| match &spec.controller {
+        ControllerSpec::Exhaustive { per_dim } => a.value_of(k, u32::from(*per_dim) - 1),
+        _ => a.grid_value(k),
+    };
+    let levels = |a: &ActionSpace<'_>| match &spec.controller {
+        ControllerSpec::Exhaustive { per_dim } => u32::from(*per_dim).max(1),
+        _ => a.levels(),
+    };
     match &spec.controller {
         ControllerSpec::Discrete { actions } => ActionSet::Listed(
             actions
@@ -119,18 +132,11 @@ pub fn action_set_of(spec: &PolicySpec) -> ActionSet {
                 .map(|a| a.iter().map(|&x| x as f64).collect())
                 .collect(),
         ),
-        ControllerSpec::Exhaustive { per_dim } => ActionSet::Grid {
-            vars: spec
-                .actions
-                .iter()
-                .map(|a| (a.lo as f64, a.hi as f64, *per_dim as u32))
-                .collect(),
-        },
         _ => ActionSet::Grid {
-            vars: spec
-                .actions
+            vars: policy
+                .actions()
                 .iter()
-                .map(|a| (a.lo as f64, a.hi as f64, 1u32 << a.bits))
+                .map(|a| (0..levels(a)).map(|k| f64::from(value(a, k))).collect())
                 .collect(),
         },
     }

@@ -189,30 +189,14 @@ pub struct Forest {
 }
 
 impl Forest {
-    /// Mean over trees of the leaf value reached by `x` (accumulated in `f64`).
+    /// Mean over trees of the leaf value reached by `x`, in the runtime's arithmetic
+    /// (`bas_runtime`'s `Trees` and `CompactTrees`): the leaves summed in `f32` in tree
+    /// order, divided by the number of trees in `f32`. The one walk of a forest, so that
+    /// what the trainer evaluates is what firmware computes.
     ///
     /// # Panics
     /// If `x` is shorter than a feature index used by the forest.
     pub fn predict(&self, x: &[f32]) -> f32 {
-        if self.roots.is_empty() {
-            return 0.0;
-        }
-        let sum: f64 = self
-            .roots
-            .iter()
-            .map(|&r| f64::from(self.nodes[self.leaf_index(r, x)].value))
-            .sum();
-        (sum / self.roots.len() as f64) as f32
-    }
-
-    /// The runtime's arithmetic of a tree ensemble's block value: the leaves reached by
-    /// `x` summed in `f32` in tree order, divided by the number of trees in `f32`
-    /// (`bas_runtime`'s `Trees` and `CompactTrees`). [`predict`](Self::predict) sums
-    /// in `f64` instead.
-    ///
-    /// # Panics
-    /// If `x` is shorter than a feature index used by the forest.
-    pub fn predict_as_runtime(&self, x: &[f32]) -> f32 {
         let mut sum = 0.0f32;
         for &r in &self.roots {
             sum += self.nodes[self.leaf_index(r, x)].value;
@@ -238,37 +222,6 @@ impl Forest {
             "x.len() must be a multiple of d"
         );
         x.par_chunks(d).map(|row| self.predict(row)).collect()
-    }
-
-    /// Predictions for `x.len() / d` row-major rows, tree by tree within fixed chunks of
-    /// rows, so that each tree's nodes stay in cache while a chunk walks it (a forest of
-    /// 100 large trees does not fit in cache; row by row, every walk misses). Equal, bit
-    /// for bit, to [`predict`](Self::predict) on each row: the same sum in the same order.
-    ///
-    /// # Panics
-    /// If `d == 0` or `x.len()` is not a multiple of `d`.
-    pub fn predict_rows(&self, x: &[f32], d: usize) -> Vec<f32> {
-        assert!(
-            d > 0 && x.len().is_multiple_of(d),
-            "x.len() must be a multiple of d"
-        );
-        if self.roots.is_empty() {
-            return vec![0.0; x.len() / d];
-        }
-        const ROWS: usize = 4096;
-        let trees = self.roots.len() as f64;
-        x.par_chunks(ROWS * d)
-            .flat_map_iter(|rows| {
-                // `Sum for f64` starts from -0.0; so does this, to stay identical.
-                let mut sum = vec![-0.0f64; rows.len() / d];
-                for &r in &self.roots {
-                    for (s, row) in sum.iter_mut().zip(rows.chunks_exact(d)) {
-                        *s += f64::from(self.nodes[self.leaf_index(r, row)].value);
-                    }
-                }
-                sum.into_iter().map(move |s| (s / trees) as f32)
-            })
-            .collect()
     }
 
     /// Number of trees.
@@ -1364,7 +1317,7 @@ mod test {
         let forest = fit(&x, d, &y, &params(10, 2), 7).unwrap();
         check_layout(&forest, d);
         for (row, &target) in x.chunks(d).zip(&y) {
-            assert_eq!(forest.predict(row), target as f32);
+            every_tree_gives(&forest, row, target);
         }
     }
 
@@ -1388,6 +1341,14 @@ mod test {
         }
     }
 
+    /// Every tree of `forest` leads `row` to a leaf of value `t` (the mean over trees
+    /// may then round by an ulp in f32).
+    fn every_tree_gives(forest: &Forest, row: &[f32], t: f64) {
+        for &r in &forest.roots {
+            assert_eq!(forest.nodes[forest.leaf_index(r, row)].value, t as f32);
+        }
+    }
+
     #[test]
     fn many_features_use_the_generic_path() {
         // d > 6 is built without compile-time feature count (no small-node fast path).
@@ -1406,7 +1367,7 @@ mod test {
             check_layout(&forest, d);
             check_partition_reproduced(&forest, &x, d, &y);
             for (row, &t) in x.chunks(d).zip(&y) {
-                assert_eq!(forest.predict(row), t as f32);
+                every_tree_gives(&forest, row, t);
             }
         }
     }
@@ -1439,7 +1400,7 @@ mod test {
             check_layout(&forest, 3);
             assert!(forest.nodes.iter().all(|n| n.is_leaf() || n.feature == 1));
             for (row, &t) in x.chunks(3).zip(&y) {
-                assert_eq!(forest.predict(row), t as f32);
+                every_tree_gives(&forest, row, t);
             }
         }
     }
@@ -1455,7 +1416,7 @@ mod test {
         let forest = fit(&x, 1, &y, &params(20, 2), 11).unwrap();
         check_layout(&forest, 1);
         for (row, &t) in x.chunks(1).zip(&y) {
-            assert_eq!(forest.predict(row), t as f32);
+            every_tree_gives(&forest, row, t);
         }
         // Signed zeros compare equal: a constant feature.
         let forest = fit(&[-0.0, 0.0], 1, &[1.0, 2.0], &params(1, 2), 0).unwrap();
@@ -1465,7 +1426,7 @@ mod test {
         let y = vec![1.0, 2.0, 3.0, 4.0];
         let forest = fit(&x, 1, &y, &params(20, 2), 5).unwrap();
         for (row, &t) in x.chunks(1).zip(&y) {
-            assert_eq!(forest.predict(row), t as f32);
+            every_tree_gives(&forest, row, t);
         }
     }
 
@@ -1672,9 +1633,11 @@ mod test {
             check_layout(&forest, d);
             let lo = y.iter().cloned().fold(f64::INFINITY, f64::min) as f32;
             let hi = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max) as f32;
+            // The f32 sum over 5 trees may round past the ends by a few ulps.
+            let slack = 1e-6 * lo.abs().max(hi.abs());
             for row in x.chunks(d).chain(std::iter::once(&probe[..d])) {
                 let p = forest.predict(row);
-                prop_assert!(lo <= p && p <= hi, "{p} not in [{lo}, {hi}]");
+                prop_assert!(lo - slack <= p && p <= hi + slack, "{p} not in [{lo}, {hi}]");
             }
             check_partition_reproduced(&forest, &x, d, &y);
         }
@@ -1709,19 +1672,5 @@ mod test {
             deepest == MAX_DEPTH,
             "the data should want a deeper tree: {deepest}"
         );
-    }
-
-    #[test]
-    fn predict_rows_equals_predict() {
-        let n = 9000;
-        let x: Vec<f32> = (0..n * 2)
-            .map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0)
-            .collect();
-        let y: Vec<f64> = (0..n).map(|i| (x[2 * i] * x[2 * i + 1]) as f64).collect();
-        let forest = fit(&x, 2, &y, &params(7, 2), 3).unwrap();
-        let rows = forest.predict_rows(&x, 2);
-        for (i, v) in rows.iter().enumerate() {
-            assert_eq!(v.to_bits(), forest.predict(&x[2 * i..2 * i + 2]).to_bits());
-        }
     }
 }

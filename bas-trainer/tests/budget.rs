@@ -120,11 +120,7 @@ fn compact_forests_load_and_decide_as_the_trainer_evaluates_them() {
             let mut got = [0f32; 2];
             policy.block_values(z, &mut got);
             for b in 0..2 {
-                assert_eq!(
-                    got[b].to_bits(),
-                    forests[b].predict_as_runtime(z).to_bits(),
-                    "{z:?}"
-                );
+                assert_eq!(got[b].to_bits(), forests[b].predict(z).to_bits(), "{z:?}");
             }
             preferred[usize::from(got[1] > got[0])] += 1;
         }

@@ -54,7 +54,7 @@ fn s(p: &Path) -> String {
     p.to_string_lossy().into_owned()
 }
 
-/// The commands of tests/data/README.md, at 1152a0e: (domain, blob, extra train flags,
+/// The commands of tests/data/README.md: (domain, blob, extra train flags,
 /// episodes, seed).
 const REFERENCES: [(&str, &str, &[&str], &str, &str); 6] = [
     ("pendulum", "pendulum-lspi-bas8.bas", &[], "100", "3"),
