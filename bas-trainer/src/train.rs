@@ -310,3 +310,39 @@ pub fn train_random(
     let samples = crate::samples::collect(plant, episodes, &set, seed);
     train(&samples, cfg, progress)
 }
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::samples::collect;
+    use firmware_sim::plants::{build, Domain, PlantConfig};
+
+    #[test]
+    fn random_actions_are_the_controllers_own_grid_values_skew_included() {
+        let toml = "name = \"skewed\"\ndiscount = 0.95\ncontroller = \"bas\"\n\
+            [[states]]\nname = \"theta\"\nbounds = [-1.6, 1.6]\n\
+            [[states]]\nname = \"omega\"\nbounds = [-6.0, 6.0]\n\
+            [[actions]]\nname = \"F\"\nrange = [-50.0, 50.0]\nbits = 4\n\
+            skew = { kind = \"power\", exponent = 2.0 }\n\
+            [architecture]\nkind = \"polynomial\"\nterms = [[0, 0, 0], [1, 0, 1]]\n\
+            [learner]\nkind = \"lspi\"\n";
+        let cfg = TrainConfig::new(Problem::from_toml(toml, "skewed.toml").unwrap());
+        let t = cfg.template().unwrap();
+        let p = t.policy();
+        let grid: Vec<f64> = (0..16)
+            .map(|k| f64::from(p.actions()[0].grid_value(k)))
+            .collect();
+        // A power skew bunches the grid near the centre: not evenly spaced.
+        assert!(grid[8] - grid[7] < 0.5 * (grid[15] - grid[14]));
+        let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
+        let samples = collect(plant.as_ref(), 5, &cfg.action_set().unwrap(), 1);
+        assert!(samples.rows.len() > 10);
+        for r in &samples.rows {
+            assert!(
+                grid.contains(&r.action[0]),
+                "{} is off the grid",
+                r.action[0]
+            );
+        }
+    }
+}
