@@ -1,7 +1,8 @@
-use bas_runtime::{Controller, Policy, SimCounter, UNLIMITED};
+use bas_runtime::{Controller, Policy};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::{train_random, Algo, TrainConfig};
-use firmware_sim::plants::{build, Domain, PlantConfig, Termination};
+use firmware_sim::plants::{build, Domain, PlantConfig};
+use firmware_sim::{run, LoopConfig};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -32,43 +33,18 @@ fn main() {
     println!("trained in {:?}: {:?}", t0.elapsed(), trained.report);
     let policy = Policy::new_checked(&trained.blob).unwrap();
     let mut c = Controller::new(policy);
-    let sd = plant.state_dim();
-    let mut succ = 0;
-    let mut force = 0.0;
-    let mut nsteps = 0usize;
-    for e in 0..20u64 {
-        let mut rng = bas_trainer::samples::episode_rng(1000, e);
-        let mut s = vec![0.0; sd];
-        plant.test_start(&mut rng, &mut s);
-        c.reset();
-        let mut ok = !plant.goal_task();
-        let mut steps = 0;
-        for _ in 0..plant.test_horizon() {
-            let sf: Vec<f32> = s.iter().map(|&x| x as f32).collect();
-            let d = c.decide(&sf, UNLIMITED, &mut SimCounter::new()).unwrap();
-            let a: Vec<f64> = d.action.iter().map(|&x| x as f64).collect();
-            force += a[0].abs();
-            nsteps += 1;
-            let mut n = vec![0.0; sd];
-            let out = plant.step(&s, &a, &mut rng, &mut n);
-            steps += 1;
-            s = n;
-            match out.termination {
-                Termination::Failed => {
-                    ok = false;
-                    break;
-                }
-                Termination::Goal => {
-                    ok = true;
-                    break;
-                }
-                Termination::Running => {}
-            }
-        }
-        if ok {
-            succ += 1;
-        }
-        println!("episode {e}: steps {steps} ok {ok}");
+    let cfg = LoopConfig {
+        episodes: 20,
+        seed: 1000,
+        ..LoopConfig::default()
+    };
+    let r = run(plant.as_ref(), &mut c, &cfg).unwrap();
+    for (e, ep) in r.episodes.iter().enumerate() {
+        println!("episode {e}: steps {} ok {}", ep.steps, ep.success);
     }
-    println!("success {succ}/20 mean |a| {:.3}", force / nsteps as f64);
+    println!(
+        "success {:.0}% mean |a| {:.3}",
+        100.0 * r.success_rate,
+        r.mean_abs_action[0]
+    );
 }

@@ -7,10 +7,10 @@
 use std::io::Write;
 use std::path::Path;
 
-use rand::{Rng, RngCore, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{Rng, RngCore};
 
-use firmware_sim::plants::{Plant, Termination, MAX_PLANT_STATE};
+use firmware_sim::episode::{Episode, Start};
+use firmware_sim::plants::Plant;
 
 use crate::error::{Result, TrainError};
 
@@ -82,14 +82,6 @@ impl ActionSet {
     }
 }
 
-/// The random generator of episode `e` of a run seeded with `seed`: its own ChaCha
-/// stream, so episodes are reproducible one by one and independent of each other.
-pub fn episode_rng(seed: u64, e: u64) -> ChaCha8Rng {
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    r.set_stream(e);
-    r
-}
-
 /// Collects `episodes` random episodes: each starts at `plant.training_start` and takes
 /// uniformly random actions from `set` until termination or the plant's training
 /// horizon.
@@ -109,30 +101,27 @@ pub fn collect_with_progress(
     let sd = plant.state_dim();
     let mut rows = Vec::new();
     let mut a = Vec::new();
+    let horizon = plant.training_horizon();
     for e in 0..episodes {
-        let mut rng = episode_rng(seed, e as u64);
-        let mut s = [0f64; MAX_PLANT_STATE];
-        plant.training_start(&mut rng, &mut s[..sd]);
-        let horizon = plant.training_horizon();
+        let mut episode = Episode::new(plant, Start::Training, seed, e as u64);
         for t in 0..horizon {
-            set.draw(&mut rng, &mut a);
-            let mut next = [0f64; MAX_PLANT_STATE];
-            let out = plant.step(&s[..sd], &a, &mut rng, &mut next[..sd]);
-            let terminal = out.termination != Termination::Running;
+            set.draw(&mut episode.streams.action, &mut a);
+            let state = episode.state().to_vec();
+            let out = episode.step(&a);
+            let terminal = out.termination.is_terminal();
             rows.push(Transition {
                 episode: e as u32,
                 step: t as u32,
-                state: s[..sd].to_vec(),
+                state,
                 action: a.clone(),
                 reward: out.reward,
-                next: next[..sd].to_vec(),
+                next: episode.state().to_vec(),
                 terminal,
                 truncated: !terminal && t + 1 == horizon,
             });
             if terminal {
                 break;
             }
-            s = next;
         }
         progress.advance();
     }

@@ -22,11 +22,12 @@
 use std::io::Write;
 
 use bas_runtime::{Controller, SimCounter, MAX_ACTION_VARS, UNLIMITED};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 #[cfg(feature = "serde")]
 use serde::{ser::SerializeStruct, Serialize};
 
+use crate::episode::{Episode, Start};
 use crate::error::SimError;
 use crate::plants::{saturate, Plant, Termination, MAX_PLANT_STATE};
 
@@ -422,13 +423,6 @@ impl Report {
     }
 }
 
-/// The generator of episode `episode`'s random `stream` (0: plant, 1: sensors).
-fn episode_rng(seed: u64, episode: usize, stream: u64) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream((episode as u64).wrapping_mul(2).wrapping_add(stream));
-    rng
-}
-
 /// Runs `cfg.episodes` test episodes of `decider` against `plant`.
 ///
 /// Errors: zero episodes or steps, invalid sensor noise, a decider whose dimensions do
@@ -474,14 +468,10 @@ pub fn run(
     let mut bits_total = 0u64;
     let mut decisions = 0u64;
 
-    let mut state = [0f64; MAX_PLANT_STATE];
-    let mut next = [0f64; MAX_PLANT_STATE];
     let mut obs = [0f32; MAX_PLANT_STATE];
     let mut action = [0f64; MAX_ACTION_VARS];
     for e in 0..cfg.episodes {
-        let mut rng = episode_rng(cfg.seed, e, 0);
-        let mut sensor_rng = episode_rng(cfg.seed, e, 1);
-        plant.test_start(&mut rng, &mut state[..sd]);
+        let mut episode = Episode::new(plant, Start::Test, cfg.seed, e as u64);
         decider.reset();
         let mut abs = [0f64; MAX_ACTION_VARS];
         let (mut bits, mut truncated, mut errors) = (0u64, 0u64, 0u64);
@@ -489,8 +479,10 @@ pub fn run(
         let mut ending = Ending::Horizon;
         let mut steps = 0;
         while steps < horizon {
+            let mut state = [0f64; MAX_PLANT_STATE];
+            state[..sd].copy_from_slice(episode.state());
             for (o, &s) in obs.iter_mut().zip(&state[..sd]) {
-                *o = (s + noise.sample(&mut sensor_rng)) as f32;
+                *o = (s + noise.sample(&mut episode.streams.sensor)) as f32;
             }
             let decided = decider.decide(&obs[..sd], cfg.budget_cycles)?;
             for j in 0..ad {
@@ -502,7 +494,7 @@ pub fn run(
             bits += u64::from(decided.bits);
             truncated += u64::from(decided.truncated);
             errors += u64::from(decided.decide_error);
-            let out = plant.step(&state[..sd], &action[..ad], &mut rng, &mut next[..sd]);
+            let out = episode.step(&action[..ad]);
             total += out.reward;
             discounted += discount * out.reward;
             discount *= gamma;
@@ -520,7 +512,6 @@ pub fn run(
                 });
             }
             steps += 1;
-            state = next;
             match out.termination {
                 Termination::Running => {}
                 Termination::Failed => {
@@ -592,6 +583,7 @@ pub struct ReadmeDoctests;
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::episode::Streams;
     use crate::plants::{build, Domain, PlantConfig};
 
     #[test]
@@ -609,7 +601,7 @@ mod test {
 
     #[test]
     fn gaussian_sensor_noise_has_its_moments() {
-        let mut rng = episode_rng(1, 0, 1);
+        let mut rng = Streams::new(1, 0).sensor;
         let n = 20_000;
         let xs: Vec<f64> = (0..n)
             .map(|_| SensorNoise::Gaussian(0.5).sample(&mut rng))
@@ -618,7 +610,7 @@ mod test {
         let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n as f64;
         assert!(m.abs() < 0.02, "{m}");
         assert!((v.sqrt() - 0.5).abs() < 0.02, "{v}");
-        let mut rng = episode_rng(1, 0, 1);
+        let mut rng = Streams::new(1, 0).sensor;
         assert!((0..1000).all(|_| SensorNoise::Uniform(0.1).sample(&mut rng).abs() <= 0.1));
     }
 

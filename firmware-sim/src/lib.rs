@@ -13,6 +13,7 @@
 
 pub mod closed_loop;
 pub mod cycles;
+pub mod episode;
 pub mod error;
 pub mod plants;
 
