@@ -39,6 +39,11 @@ pub trait PolicyValues {
     /// Each tree's leaf value at `z` for block `block` of a tree basis, in tree order, into
     /// `out`; returns how many were written (0 for a linear basis).
     fn tree_values(&self, z: &[f32], block: usize, out: &mut [f32]) -> usize;
+    /// Block `block`'s value at each row of `inputs()` normalised values in `zs`, into
+    /// `out` (one per row), walked tree by tree over the rows: the bits of
+    /// [`block_values`](Self::block_values) row by row, with each tree's nodes in cache.
+    /// `false`, with nothing written, for a linear basis.
+    fn tree_block_rows(&self, zs: &[f32], block: usize, out: &mut [f32]) -> bool;
 }
 
 impl PolicyValues for Policy<'_> {
@@ -65,5 +70,9 @@ impl PolicyValues for Policy<'_> {
     #[inline]
     fn tree_values(&self, z: &[f32], block: usize, out: &mut [f32]) -> usize {
         Policy::tree_values(self, z, block, out)
+    }
+    #[inline]
+    fn tree_block_rows(&self, zs: &[f32], block: usize, out: &mut [f32]) -> bool {
+        Policy::tree_block_rows(self, zs, block, out)
     }
 }

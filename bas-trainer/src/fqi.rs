@@ -667,6 +667,9 @@ pub(crate) fn next_best(
         })
         .collect::<std::result::Result<Vec<_>, _>>()?;
     let k = d.inputs;
+    if !double {
+        return Ok(batched_best(d, &policies, group, rows, live));
+    }
     Ok(rows
         .par_iter()
         .map(|&i| {
@@ -678,14 +681,59 @@ pub(crate) fn next_best(
                 return 0.0;
             };
             let mask = d.allowed[i] >> (g * group);
-            let z = &d.z_next[i * k..(i + 1) * k];
-            if double {
-                double_estimate(p, z, mask)
-            } else {
-                f64::from(p.greedy(z, mask).1)
-            }
+            double_estimate(p, &d.z_next[i * k..(i + 1) * k], mask)
         })
         .collect())
+}
+
+/// [`next_best`]'s greedy values, in chunks of rows whose next inputs walk each block's
+/// trees tree by tree (`tree_block_rows`: the runtime's bits, with a tree's nodes in
+/// cache while a chunk walks it); a linear basis goes row by row through `greedy`.
+fn batched_best(
+    d: &TreeData,
+    policies: &[Option<Policy<'_>>],
+    group: usize,
+    rows: &[usize],
+    live: impl Fn(usize) -> bool + Sync,
+) -> Vec<f64> {
+    const ROWS: usize = 4096;
+    let k = d.inputs;
+    rows.par_chunks(ROWS)
+        .flat_map_iter(|chunk| {
+            let mut best = vec![0f64; chunk.len()];
+            for (g, p) in policies.iter().enumerate() {
+                let Some(p) = p else { continue };
+                let mine: Vec<usize> = (0..chunk.len())
+                    .filter(|&r| live(chunk[r]) && group_of(d.allowed[chunk[r]], group) == g)
+                    .collect();
+                if mine.is_empty() {
+                    continue;
+                }
+                let zs: Vec<f32> = mine
+                    .iter()
+                    .flat_map(|&r| d.z_next[chunk[r] * k..(chunk[r] + 1) * k].iter().copied())
+                    .collect();
+                let mut values = vec![0f32; mine.len() * p.blocks()];
+                let walked = (0..p.blocks()).all(|b| {
+                    p.tree_block_rows(&zs, b, &mut values[b * mine.len()..(b + 1) * mine.len()])
+                });
+                let mut row = vec![0f32; p.blocks()];
+                for (j, &r) in mine.iter().enumerate() {
+                    let mask = d.allowed[chunk[r]] >> (g * group);
+                    let z = &zs[j * k..(j + 1) * k];
+                    best[r] = f64::from(if walked {
+                        for (b, v) in row.iter_mut().enumerate() {
+                            *v = values[b * mine.len() + j];
+                        }
+                        bas_runtime::trainer_support::argmax(&row, mask).1
+                    } else {
+                        p.greedy(z, mask).1
+                    });
+                }
+            }
+            best
+        })
+        .collect()
 }
 
 /// The mean of each half of every block's trees at `z`: `(first half, second half)`.

@@ -105,6 +105,14 @@ trait Kind {
         let _ = (z, block, out);
         0
     }
+
+    /// Block `block`'s value at each of the rows of `k` inputs in `zs`, into `out` (one
+    /// per row), tree by tree over the rows: the bits of the block's value row by row.
+    /// `false` (and nothing written) for a linear basis.
+    fn tree_block_rows(&self, zs: &[f32], k: usize, block: usize, out: &mut [f32]) -> bool {
+        let _ = (zs, k, block, out);
+        false
+    }
 }
 
 #[cfg(not(feature = "poly"))]
@@ -239,6 +247,18 @@ impl Basis<'_> {
             Basis::Trees(t) => t.tree_values(z, block, out),
             Basis::CompactTrees(t) => t.tree_values(z, block, out),
             Basis::Rbf(_) | Basis::Poly(_) => 0,
+        }
+    }
+
+    /// Block `block`'s value at each row of `k` inputs in `zs` (`out.len()` rows), tree
+    /// by tree over the rows, so that a tree's nodes stay in cache while the rows walk
+    /// it; the same bits as [`values`](Self::values) row by row. `false`, with nothing
+    /// written, for a linear basis: for the trainer's targets over many samples.
+    pub fn tree_block_rows(&self, zs: &[f32], k: usize, block: usize, out: &mut [f32]) -> bool {
+        match self {
+            Basis::Trees(t) => t.tree_block_rows(zs, k, block, out),
+            Basis::CompactTrees(t) => t.tree_block_rows(zs, k, block, out),
+            Basis::Rbf(_) | Basis::Poly(_) => false,
         }
     }
 }

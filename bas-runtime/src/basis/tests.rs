@@ -151,6 +151,31 @@ fn values_equal_linear_values() {
         "{cached_checked:?}"
     );
 }
+#[test]
+fn tree_block_rows_equal_block_values_row_by_row() {
+    let mut walked = 0;
+    for spec in specs() {
+        let blob = spec.to_blob().unwrap();
+        let p = Policy::new_checked(&blob).unwrap();
+        let zs: Vec<f32> = points(p.inputs()).concat();
+        let n = zs.len() / p.inputs();
+        for b in 0..p.blocks() {
+            let mut rows = std::vec![0f32; n];
+            if !p.tree_block_rows(&zs, b, &mut rows) {
+                assert!(p.basis().features() > 0, "a tree basis must walk");
+                continue;
+            }
+            walked += 1;
+            for (z, got) in zs.chunks_exact(p.inputs()).zip(&rows) {
+                let mut one = std::vec![0f32; p.blocks()];
+                p.block_values(z, &mut one);
+                assert_eq!(got.to_bits(), one[b].to_bits(), "block {b} at {z:?}");
+            }
+        }
+    }
+    assert!(walked > 0);
+}
+
 /// Random legacy trees whose thresholds lie on a grid and whose leaves are codes,
 /// rewritten in the compact encoding: every block value has the same bits.
 #[test]

@@ -206,6 +206,19 @@ macro_rules! tree_kind {
                     |i| self.leaf_value(z, i),
                 )
             }
+
+            fn tree_block_rows(&self, zs: &[f32], k: usize, block: usize, out: &mut [f32]) -> bool {
+                // `value`'s sum, in its order, for every row at once.
+                let tpb = self.trees_per_block();
+                out.iter_mut().for_each(|o| *o = 0.0);
+                for t in block * tpb..(block + 1) * tpb {
+                    for (o, z) in out.iter_mut().zip(zs.chunks_exact(k.max(1))) {
+                        *o += self.leaf_value(z, t);
+                    }
+                }
+                out.iter_mut().for_each(|o| *o /= tpb.max(1) as f32);
+                true
+            }
         }
     };
 }

@@ -307,6 +307,16 @@ impl<'a> Policy<'a> {
         self.body.basis.tree_values(z, block, out)
     }
 
+    /// Block `block`'s value at each row of `inputs()` values in `zs`, into `out` (one
+    /// per row), for a tree basis; `false` for a linear one or a block past the end.
+    pub(crate) fn tree_block_rows(&self, zs: &[f32], block: usize, out: &mut [f32]) -> bool {
+        block < self.blocks
+            && self
+                .body
+                .basis
+                .tree_block_rows(zs, self.inputs(), block, out)
+    }
+
     /// The better of blocks `first` and `first + 1` at `z` (ties go to `first`) and its
     /// value: the sequential search's query, which evaluates those two blocks only, with
     /// the same bits as [`greedy`](Self::greedy) over all blocks restricted to the pair.
