@@ -37,7 +37,7 @@ impl Controller<'_> {
         let p = &self.policy;
         let n = p.actions().len();
         if !clock.query(counter) {
-            return self.nothing();
+            return self.safe_decision();
         }
         let (best, _) = p.greedy(z, crate::greedy::ANY_BLOCK);
         clock.done(counter);

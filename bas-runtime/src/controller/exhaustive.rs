@@ -3,7 +3,7 @@
 
 use super::budget::{Clock, CycleCounter};
 use super::query::Query;
-use super::{action_of, ceil_log2, nothing, Controller, Decision, MAX_EXHAUSTIVE};
+use super::{action_of, ceil_log2, safe_decision, Controller, Decision, MAX_EXHAUSTIVE};
 use crate::basis::MAX_INPUTS;
 use crate::{LoadError, MAX_ACTION_VARS};
 
@@ -60,7 +60,7 @@ impl Controller<'_> {
             clock.done(counter);
         }
         match best {
-            None => nothing(p),
+            None => safe_decision(p),
             Some((a, _)) => Decision {
                 action: action_of(&a, spaces.len()),
                 bits: if queries == total {

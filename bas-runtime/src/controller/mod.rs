@@ -386,7 +386,7 @@ impl<'a> Controller<'a> {
             } => self.aam(factor, min_step, max_step, &mut z, &mut clock, counter),
             // A kind whose feature is off does not load; this arm is never reached.
             #[allow(unreachable_patterns)]
-            _ => self.nothing(),
+            _ => self.safe_decision(),
         };
         self.costs = clock.costs;
         Ok(d)
@@ -424,13 +424,13 @@ impl<'a> Controller<'a> {
         out
     }
 
-    fn nothing(&self) -> Decision {
-        nothing(&self.policy)
+    fn safe_decision(&self) -> Decision {
+        safe_decision(&self.policy)
     }
 }
 
 /// No decision: the policy's safe action, nothing resolved.
-fn nothing(p: &Policy<'_>) -> Decision {
+fn safe_decision(p: &Policy<'_>) -> Decision {
     Decision {
         action: p.safe_action(),
         bits: 0,
