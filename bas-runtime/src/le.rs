@@ -163,6 +163,12 @@ impl<'de: 'a, 'a, T> Deserialize<'de> for Le<'a, T> {
     }
 }
 
+/// A borrowed byte array written as postcard bytes (a length then the raw bytes): the
+/// encoding serde gives a `[u8]` sequence, without a call per byte.
+pub(crate) fn raw_bytes<S: Serializer>(bytes: &&[u8], s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_bytes(bytes)
+}
+
 /// Little-endian bytes of `f32`s, for the writer.
 #[cfg(any(test, feature = "alloc"))]
 pub(crate) fn f32_bytes(values: &[f32]) -> alloc::vec::Vec<u8> {

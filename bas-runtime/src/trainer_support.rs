@@ -5,6 +5,9 @@
 //! The trainer builds its learning data and its greedy targets through these, so that what
 //! is trained is what the controller computes, bit for bit. A firmware needs none of it.
 
+/// A checked policy without its blob, for the policy the trainer is fitting.
+#[cfg(any(test, feature = "alloc"))]
+pub use crate::blob::PolicyImage;
 pub use crate::greedy::{argmax, LinearValues, ANY_BLOCK};
 pub use crate::math::exp_exact_slice;
 

@@ -6,7 +6,7 @@
 //! 0 at a terminal state) onto the inputs, one regressor per decision block.
 
 use bas_runtime::basis::{LeafCode, COMPACT_MAX_CODE};
-use bas_runtime::trainer_support::PolicyValues;
+use bas_runtime::trainer_support::{PolicyImage, PolicyValues};
 use bas_runtime::{
     BasisSpec, CompactLeavesSpec, CompactSplitSpec, ControllerSpec, Policy, PolicySpec,
     TreeNodeSpec, MAX_INPUTS,
@@ -367,9 +367,9 @@ pub fn fqi_trees(
     };
     let per_block = params.n_trees.max(1);
     let mut forests: Vec<Option<Forest>> = vec![None; d.blocks];
-    // Each group's blob (`None`: not fitted, every value 0) and the coding it was fitted
-    // with, for the runtime's values.
-    let mut models: Vec<Option<Vec<u8>>> = vec![None; groups];
+    // Each group's policy image (`None`: not fitted, every value 0) and the coding it was
+    // fitted with, for the runtime's values.
+    let mut models: Vec<Option<PolicyImage>> = vec![None; groups];
     let mut coding: Option<Coding> = None;
     let mut y: Vec<f64> = vec![0.0; n];
     progress.start(cfg.iterations as u64);
@@ -406,7 +406,7 @@ pub fn fqi_trees(
                     forests[b] = f;
                 }
                 coding = c.or(coding);
-                models[level] = Some(group_blob(
+                models[level] = Some(group_image(
                     t,
                     &forests[range.clone()],
                     levels,
@@ -462,7 +462,7 @@ pub fn fqi_trees(
                 )?);
             }
             for gi in range.start / group..range.end / group {
-                models[gi] = Some(group_blob(
+                models[gi] = Some(group_image(
                     t,
                     &forests[gi * group..(gi + 1) * group],
                     levels,
@@ -512,7 +512,7 @@ impl SiblingFit<'_> {
     /// The level's forests, block by block; writes the taken choice's target into `y`.
     fn run(
         &self,
-        models: &[Option<Vec<u8>>],
+        models: &[Option<PolicyImage>],
         p: &Policy<'_>,
         y: &mut [f64],
     ) -> Result<Vec<Option<Forest>>> {
@@ -528,7 +528,7 @@ impl SiblingFit<'_> {
         let choices: Vec<usize> = (0..g).filter(|&c| allowed & (1 << c) != 0).collect();
         // Targets per (row, choice), from the next level's blob.
         let next = match models.get(self.level + 1) {
-            Some(Some(bytes)) => Some(Policy::new_checked(bytes)?),
+            Some(Some(image)) => Some(image.policy()?),
             _ => None,
         };
         let targets: Vec<Vec<f64>> = rows
@@ -608,16 +608,16 @@ fn value_bounds_code(d: &TreeData, gamma: f64, siblings: bool) -> Result<LeafCod
     })
 }
 
-/// The blob of one group's forests, for the runtime's values: the template itself when
-/// the group is every block, else a BAS policy whose blocks are that level's (the same
-/// trees, grids and leaf code, so the same values bit for bit).
-fn group_blob(
+/// The policy image of one group's forests, for the runtime's values: the template
+/// itself when the group is every block, else a BAS policy whose blocks are that level's
+/// (the same trees, grids and leaf code, so the same values bit for bit).
+fn group_image(
     t: &Template,
     forests: &[Option<Forest>],
     levels: bool,
     per_block: usize,
     coding: Option<&Coding>,
-) -> Result<Vec<u8>> {
+) -> Result<PolicyImage> {
     let spec = if levels {
         PolicySpec {
             controller: ControllerSpec::Bas,
@@ -630,7 +630,7 @@ fn group_blob(
         Some(c) => export_compact_trees(&spec, forests, per_block, c)?,
         None => export_trees(&spec, forests, per_block)?,
     };
-    Ok(spec.to_blob()?)
+    Ok(PolicyImage::new_checked(spec)?)
 }
 
 /// The group of `group` blocks that the allowed mask `allowed` lies in.
@@ -640,13 +640,13 @@ fn group_of(allowed: u64, group: usize) -> usize {
 
 /// For each of `rows`, the value its target bootstraps from: 0 at a terminal sample or
 /// with nothing allowed, else the largest allowed value at its next input, as the
-/// runtime computes it from `models` (the blob of each group of `group` blocks; `None`
+/// runtime computes it from `models` (the image of each group of `group` blocks; `None`
 /// gives 0). With `double`, the double estimate instead: each half of a block's trees
 /// picks the best choice by its own mean, the other half's mean values it, and the two
 /// estimates are averaged.
 pub(crate) fn next_best(
     d: &TreeData,
-    models: &[Option<Vec<u8>>],
+    models: &[Option<PolicyImage>],
     group: usize,
     rows: &[usize],
     double: bool,
@@ -662,7 +662,7 @@ pub(crate) fn next_best(
         .iter()
         .zip(&needed)
         .map(|(m, &need)| match (m, need) {
-            (Some(bytes), true) => Policy::new_checked(bytes).map(Some),
+            (Some(image), true) => image.policy().map(Some),
             _ => Ok(None),
         })
         .collect::<std::result::Result<Vec<_>, _>>()?;

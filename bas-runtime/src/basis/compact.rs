@@ -155,6 +155,13 @@ impl CompactTrees<'_> {
         sum / tpb.max(1) as f32
     }
 
+    /// Adds tree `t`'s leaf value at each row of `k` inputs in `zs` to that row's `out`.
+    fn add_leaf_values(&self, zs: &[f32], k: usize, t: usize, out: &mut [f32]) {
+        for (o, z) in out.iter_mut().zip(zs.chunks_exact(k)) {
+            *o += self.leaf_value(z, t);
+        }
+    }
+
     /// The value of the leaf that `z` reaches in tree `t` (0 if the walk does not end).
     #[inline]
     fn leaf_value(&self, z: &[f32], t: usize) -> f32 {

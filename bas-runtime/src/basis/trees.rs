@@ -4,6 +4,9 @@
 use super::{Trees, LEAF, MAX_INPUTS, MAX_TREE_DEPTH, TREE_NODE_BYTES};
 use crate::LoadError;
 
+/// Rows walked together by [`Trees::add_leaf_values`].
+const LANES: usize = 8;
+
 impl Trees<'_> {
     /// End (exclusive) of the tree starting at `roots[t]`.
     fn tree_end(&self, t: usize) -> usize {
@@ -122,6 +125,43 @@ impl Trees<'_> {
         sum / tpb.max(1) as f32
     }
 
+    /// Adds tree `t`'s leaf value at each row of `k` inputs in `zs` to that row's `out`:
+    /// [`leaf_value`](Self::leaf_value) row by row, walked [`LANES`] rows at a time in
+    /// lockstep, so that the independent walks overlap their cache misses.
+    fn add_leaf_values(&self, zs: &[f32], k: usize, t: usize, out: &mut [f32]) {
+        let root = self.roots.get(t) as usize;
+        for (o, rows) in out.chunks_mut(LANES).zip(zs.chunks(LANES * k)) {
+            let mut at = [root; LANES];
+            let mut leaf = [None; LANES];
+            for _ in 0..MAX_TREE_DEPTH {
+                let mut walking = false;
+                for ((i, v), z) in at.iter_mut().zip(&mut leaf).zip(rows.chunks_exact(k)) {
+                    if v.is_some() {
+                        continue;
+                    }
+                    let node = self.node(*i);
+                    if node.feature == LEAF {
+                        *v = Some(node.value);
+                        continue;
+                    }
+                    walking = true;
+                    let x = z.get(node.feature as usize).copied().unwrap_or(0.0);
+                    *i = if x < node.value {
+                        *i + 1
+                    } else {
+                        node.right as usize
+                    };
+                }
+                if !walking {
+                    break;
+                }
+            }
+            for (o, v) in o.iter_mut().zip(leaf) {
+                *o += v.unwrap_or(0.0);
+            }
+        }
+    }
+
     /// The value of the leaf that `z` reaches in tree `t` (0 if the walk does not end).
     #[inline]
     fn leaf_value(&self, z: &[f32], t: usize) -> f32 {
@@ -163,7 +203,7 @@ pub(super) fn group_depths(
     Ok(worst)
 }
 
-/// [`Kind`] for a tree ensemble type (`Trees`, `CompactTrees`) with inherent `check`,
+/// [`Kind`] for a tree ensemble type (`Trees`, `CompactTrees`) with inherent `check`, `add_leaf_values`,
 /// `value`, `leaf_value` and `trees_per_block`, and its roots in `roots`.
 macro_rules! tree_kind {
     ($t:ident) => {
@@ -212,9 +252,7 @@ macro_rules! tree_kind {
                 let tpb = self.trees_per_block();
                 out.iter_mut().for_each(|o| *o = 0.0);
                 for t in block * tpb..(block + 1) * tpb {
-                    for (o, z) in out.iter_mut().zip(zs.chunks_exact(k.max(1))) {
-                        *o += self.leaf_value(z, t);
-                    }
+                    self.add_leaf_values(zs, k.max(1), t, out);
                 }
                 out.iter_mut().for_each(|o| *o /= tpb.max(1) as f32);
                 true

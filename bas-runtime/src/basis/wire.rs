@@ -21,6 +21,7 @@ pub fn grid_threshold(lo: f32, step: f32, code: u16) -> f32 {
 pub struct Poly<'a> {
     pub(super) inputs: u8,
     /// `terms x inputs` exponents, one row per term.
+    #[serde(serialize_with = "crate::le::raw_bytes")]
     #[serde(borrow)]
     pub(super) exponents: &'a [u8],
 }
@@ -37,6 +38,7 @@ pub struct Trees<'a> {
     pub(super) trees_per_block: u16,
     #[serde(borrow)]
     pub(super) roots: U32s<'a>,
+    #[serde(serialize_with = "crate::le::raw_bytes")]
     #[serde(borrow)]
     pub(super) nodes: &'a [u8],
 }
@@ -102,8 +104,10 @@ pub struct CompactTrees<'a> {
     pub(super) grid: F32s<'a>,
     #[serde(borrow)]
     pub(super) roots: U32s<'a>,
+    #[serde(serialize_with = "crate::le::raw_bytes")]
     #[serde(borrow)]
     pub(super) splits: &'a [u8],
+    #[serde(serialize_with = "crate::le::raw_bytes")]
     #[serde(borrow)]
     pub(super) leaves: &'a [u8],
 }

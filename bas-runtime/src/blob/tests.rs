@@ -63,6 +63,23 @@ fn every_kind_round_trips() {
 }
 
 #[test]
+fn an_image_is_the_policy_its_blob_loads_as() {
+    for spec in testkit::all() {
+        let blob = spec.to_blob().unwrap();
+        let image = PolicyImage::new_checked(spec.clone()).unwrap();
+        assert_eq!(image.policy().unwrap(), Policy::new_checked(&blob).unwrap());
+        assert_eq!(image.spec(), &spec);
+    }
+    // What the writer refuses, the image refuses, with the same error.
+    let mut bad = crate::testkit::all().remove(0);
+    bad.weights[0] = f32::NAN;
+    assert_eq!(
+        PolicyImage::new_checked(bad.clone()).unwrap_err(),
+        bad.to_blob().unwrap_err()
+    );
+}
+
+#[test]
 fn values_from_any_block_are_those_of_all_blocks() {
     // Every kind, and compact trees over two blocks read from block 1 (the sequential
     // search's and the per-level query's path).

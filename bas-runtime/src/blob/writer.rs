@@ -231,6 +231,7 @@ pub struct PolicySpec {
 }
 
 /// Byte buffers a [`Body`] borrows while it is encoded.
+#[derive(Clone, Debug)]
 pub(super) struct Buffers {
     skews: Vec<Vec<u8>>,
     normalise: Vec<u8>,
@@ -242,6 +243,50 @@ pub(super) struct Buffers {
     leaves: Vec<u8>,
     discrete: Vec<u8>,
     weights: Vec<u8>,
+}
+
+/// A policy's arrays in their wire layout, in memory and checked: what its blob decodes
+/// to, without the encoding and the CRC. The trainer values the policy it is fitting
+/// through one at every iteration; a blob of 90 MB would be written and read each time.
+#[derive(Clone, Debug)]
+pub struct PolicyImage {
+    spec: PolicySpec,
+    buffers: Buffers,
+    /// What the check found (`inputs`, `blocks`, `tree_depths` of the [`Policy`]).
+    checked: (usize, usize, u32),
+}
+
+impl PolicyImage {
+    /// The image of `spec`, refusing what [`PolicySpec::to_blob`] refuses.
+    pub fn new_checked(spec: PolicySpec) -> Result<Self, LoadError> {
+        let buffers = spec.buffers()?;
+        let checked = {
+            let p = Policy::from_body(spec.body(&buffers)?)?;
+            (p.inputs, p.blocks, p.tree_depths)
+        };
+        Ok(PolicyImage {
+            spec,
+            buffers,
+            checked,
+        })
+    }
+
+    /// The policy, equal to `Policy::new_checked` of the spec's blob. Not checked again:
+    /// the image cannot change after [`new_checked`](Self::new_checked).
+    pub fn policy(&self) -> Result<Policy<'_>, LoadError> {
+        let (inputs, blocks, tree_depths) = self.checked;
+        Ok(Policy {
+            body: self.spec.body(&self.buffers)?,
+            inputs,
+            blocks,
+            tree_depths,
+        })
+    }
+
+    /// The spec it was made from.
+    pub fn spec(&self) -> &PolicySpec {
+        &self.spec
+    }
 }
 
 impl PolicySpec {
