@@ -6,7 +6,7 @@
 //! 0 at a terminal state) onto the inputs, one regressor per decision block.
 
 use bas_runtime::basis::{LeafCode, COMPACT_MAX_CODE};
-use bas_runtime::trainer_support::PolicyValues;
+use bas_runtime::trainer_support::{PolicyImage, PolicyValues};
 use bas_runtime::{
     BasisSpec, CompactLeavesSpec, CompactSplitSpec, ControllerSpec, Policy, PolicySpec,
     TreeNodeSpec, MAX_INPUTS,
@@ -291,9 +291,8 @@ fn join(a: &Forest, b: &Forest) -> Forest {
 /// a-priori bounds (the rewards over `1 - gamma`), since one leaf code serves every
 /// level. With `cfg.double` each target is the double estimate: each half of a block's
 /// trees picks the best next choice and the other half values it.
-/// Both paths, and compact trees, bootstrap from the runtime's own evaluation of the
-/// blob; only the paper's scheme over wide trees keeps the trainer's `f64` walk
-/// (`Forest::predict_rows`), so that its published results stay.
+/// Every scheme and encoding bootstraps from the runtime's own evaluation of the blob,
+/// so the values FQI learns from are those the deployed policy computes.
 pub fn fqi_trees(
     d: &TreeData,
     t: &Template,
@@ -358,7 +357,6 @@ pub fn fqi_trees(
     } else {
         std::iter::once(0..d.blocks).collect()
     };
-    let legacy = encoding == TreeEncoding::Wide && !backward && !cfg.double;
     let grid = (encoding != TreeEncoding::Wide).then(|| Coding::grid_of(&d.z, k));
     // One leaf code for the whole sweep: the values' a-priori bounds.
     let fixed_leaves = match (&grid, encoding, backward) {
@@ -369,9 +367,9 @@ pub fn fqi_trees(
     };
     let per_block = params.n_trees.max(1);
     let mut forests: Vec<Option<Forest>> = vec![None; d.blocks];
-    // Each group's blob (`None`: not fitted, every value 0) and the coding it was fitted
-    // with, for the runtime's values.
-    let mut models: Vec<Option<Vec<u8>>> = vec![None; groups];
+    // Each group's policy image (`None`: not fitted, every value 0) and the coding it was
+    // fitted with, for the runtime's values.
+    let mut models: Vec<Option<PolicyImage>> = vec![None; groups];
     let mut coding: Option<Coding> = None;
     let mut y: Vec<f64> = vec![0.0; n];
     progress.start(cfg.iterations as u64);
@@ -408,7 +406,7 @@ pub fn fqi_trees(
                     forests[b] = f;
                 }
                 coding = c.or(coding);
-                models[level] = Some(group_blob(
+                models[level] = Some(group_image(
                     t,
                     &forests[range.clone()],
                     levels,
@@ -423,11 +421,7 @@ pub fn fqi_trees(
                 .collect();
             // Targets from the current forests (Q_0 = 0): the previous iteration's, or
             // this one's for the levels a backward sweep has refitted.
-            let best = if legacy {
-                legacy_best(d, &forests, &fit_rows)
-            } else {
-                next_best(d, &models, group, &fit_rows, cfg.double)?
-            };
+            let best = next_best(d, &models, group, &fit_rows, cfg.double)?;
             for (&i, b) in fit_rows.iter().zip(best) {
                 y[i] = d.reward[i] + d.discount[i] * b;
             }
@@ -467,16 +461,14 @@ pub fn fqi_trees(
                     seed_b,
                 )?);
             }
-            if !legacy {
-                for gi in range.start / group..range.end / group {
-                    models[gi] = Some(group_blob(
-                        t,
-                        &forests[gi * group..(gi + 1) * group],
-                        levels,
-                        per_block,
-                        coding.as_ref(),
-                    )?);
-                }
+            for gi in range.start / group..range.end / group {
+                models[gi] = Some(group_image(
+                    t,
+                    &forests[gi * group..(gi + 1) * group],
+                    levels,
+                    per_block,
+                    coding.as_ref(),
+                )?);
             }
         }
         let scale = 1.0 + y.iter().fold(0f64, |m, v| m.max(v.abs()));
@@ -520,7 +512,7 @@ impl SiblingFit<'_> {
     /// The level's forests, block by block; writes the taken choice's target into `y`.
     fn run(
         &self,
-        models: &[Option<Vec<u8>>],
+        models: &[Option<PolicyImage>],
         p: &Policy<'_>,
         y: &mut [f64],
     ) -> Result<Vec<Option<Forest>>> {
@@ -536,7 +528,7 @@ impl SiblingFit<'_> {
         let choices: Vec<usize> = (0..g).filter(|&c| allowed & (1 << c) != 0).collect();
         // Targets per (row, choice), from the next level's blob.
         let next = match models.get(self.level + 1) {
-            Some(Some(bytes)) => Some(Policy::new_checked(bytes)?),
+            Some(Some(image)) => Some(image.policy()?),
             _ => None,
         };
         let targets: Vec<Vec<f64>> = rows
@@ -616,16 +608,16 @@ fn value_bounds_code(d: &TreeData, gamma: f64, siblings: bool) -> Result<LeafCod
     })
 }
 
-/// The blob of one group's forests, for the runtime's values: the template itself when
-/// the group is every block, else a BAS policy whose blocks are that level's (the same
-/// trees, grids and leaf code, so the same values bit for bit).
-fn group_blob(
+/// The policy image of one group's forests, for the runtime's values: the template
+/// itself when the group is every block, else a BAS policy whose blocks are that level's
+/// (the same trees, grids and leaf code, so the same values bit for bit).
+fn group_image(
     t: &Template,
     forests: &[Option<Forest>],
     levels: bool,
     per_block: usize,
     coding: Option<&Coding>,
-) -> Result<Vec<u8>> {
+) -> Result<PolicyImage> {
     let spec = if levels {
         PolicySpec {
             controller: ControllerSpec::Bas,
@@ -638,7 +630,7 @@ fn group_blob(
         Some(c) => export_compact_trees(&spec, forests, per_block, c)?,
         None => export_trees(&spec, forests, per_block)?,
     };
-    Ok(spec.to_blob()?)
+    Ok(PolicyImage::new_checked(spec)?)
 }
 
 /// The group of `group` blocks that the allowed mask `allowed` lies in.
@@ -648,13 +640,13 @@ fn group_of(allowed: u64, group: usize) -> usize {
 
 /// For each of `rows`, the value its target bootstraps from: 0 at a terminal sample or
 /// with nothing allowed, else the largest allowed value at its next input, as the
-/// runtime computes it from `models` (the blob of each group of `group` blocks; `None`
+/// runtime computes it from `models` (the image of each group of `group` blocks; `None`
 /// gives 0). With `double`, the double estimate instead: each half of a block's trees
 /// picks the best choice by its own mean, the other half's mean values it, and the two
 /// estimates are averaged.
 pub(crate) fn next_best(
     d: &TreeData,
-    models: &[Option<Vec<u8>>],
+    models: &[Option<PolicyImage>],
     group: usize,
     rows: &[usize],
     double: bool,
@@ -670,11 +662,14 @@ pub(crate) fn next_best(
         .iter()
         .zip(&needed)
         .map(|(m, &need)| match (m, need) {
-            (Some(bytes), true) => Policy::new_checked(bytes).map(Some),
+            (Some(image), true) => image.policy().map(Some),
             _ => Ok(None),
         })
         .collect::<std::result::Result<Vec<_>, _>>()?;
     let k = d.inputs;
+    if !double {
+        return Ok(batched_best(d, &policies, group, rows, live));
+    }
     Ok(rows
         .par_iter()
         .map(|&i| {
@@ -686,14 +681,59 @@ pub(crate) fn next_best(
                 return 0.0;
             };
             let mask = d.allowed[i] >> (g * group);
-            let z = &d.z_next[i * k..(i + 1) * k];
-            if double {
-                double_estimate(p, z, mask)
-            } else {
-                f64::from(p.greedy(z, mask).1)
-            }
+            double_estimate(p, &d.z_next[i * k..(i + 1) * k], mask)
         })
         .collect())
+}
+
+/// [`next_best`]'s greedy values, in chunks of rows whose next inputs walk each block's
+/// trees tree by tree (`tree_block_rows`: the runtime's bits, with a tree's nodes in
+/// cache while a chunk walks it); a linear basis goes row by row through `greedy`.
+fn batched_best(
+    d: &TreeData,
+    policies: &[Option<Policy<'_>>],
+    group: usize,
+    rows: &[usize],
+    live: impl Fn(usize) -> bool + Sync,
+) -> Vec<f64> {
+    const ROWS: usize = 4096;
+    let k = d.inputs;
+    rows.par_chunks(ROWS)
+        .flat_map_iter(|chunk| {
+            let mut best = vec![0f64; chunk.len()];
+            for (g, p) in policies.iter().enumerate() {
+                let Some(p) = p else { continue };
+                let mine: Vec<usize> = (0..chunk.len())
+                    .filter(|&r| live(chunk[r]) && group_of(d.allowed[chunk[r]], group) == g)
+                    .collect();
+                if mine.is_empty() {
+                    continue;
+                }
+                let zs: Vec<f32> = mine
+                    .iter()
+                    .flat_map(|&r| d.z_next[chunk[r] * k..(chunk[r] + 1) * k].iter().copied())
+                    .collect();
+                let mut values = vec![0f32; mine.len() * p.blocks()];
+                let walked = (0..p.blocks()).all(|b| {
+                    p.tree_block_rows(&zs, b, &mut values[b * mine.len()..(b + 1) * mine.len()])
+                });
+                let mut row = vec![0f32; p.blocks()];
+                for (j, &r) in mine.iter().enumerate() {
+                    let mask = d.allowed[chunk[r]] >> (g * group);
+                    let z = &zs[j * k..(j + 1) * k];
+                    best[r] = f64::from(if walked {
+                        for (b, v) in row.iter_mut().enumerate() {
+                            *v = values[b * mine.len() + j];
+                        }
+                        bas_runtime::trainer_support::argmax(&row, mask).1
+                    } else {
+                        p.greedy(z, mask).1
+                    });
+                }
+            }
+            best
+        })
+        .collect()
 }
 
 /// The mean of each half of every block's trees at `z`: `(first half, second half)`.
@@ -730,39 +770,6 @@ fn double_estimate(p: &Policy<'_>, z: &[f32], mask: u64) -> f64 {
         (Some(ca), Some(cb)) => 0.5 * (b[ca] + a[cb]),
         _ => 0.0,
     }
-}
-
-/// The paper's scheme over wide trees: each row's best allowed next value by the
-/// trainer's `f64` walk of the forests (`None`: 0).
-fn legacy_best(d: &TreeData, forests: &[Option<Forest>], rows: &[usize]) -> Vec<f64> {
-    let k = d.inputs;
-    let z: Vec<f32> = rows
-        .iter()
-        .flat_map(|&i| d.z_next[i * k..(i + 1) * k].iter().copied())
-        .collect();
-    let values: Vec<Option<Vec<f32>>> = forests
-        .iter()
-        .map(|f| f.as_ref().map(|f| f.predict_rows(&z, k)))
-        .collect();
-    rows.iter()
-        .enumerate()
-        .map(|(r, &i)| {
-            if d.discount[i] == 0.0 {
-                return 0.0;
-            }
-            let mut best = f64::NEG_INFINITY;
-            for (b, v) in values.iter().enumerate() {
-                if d.allowed[i] & (1 << b) != 0 {
-                    best = best.max(v.as_ref().map_or(0.0, |v| v[r] as f64));
-                }
-            }
-            if best.is_finite() {
-                best
-            } else {
-                0.0
-            }
-        })
-        .collect()
 }
 
 /// A tree of `leaves` leaves (at least 1), as balanced as it gets, in pre-order from

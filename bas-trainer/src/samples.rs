@@ -7,10 +7,10 @@
 use std::io::Write;
 use std::path::Path;
 
-use rand::{Rng, RngCore, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{Rng, RngCore};
 
-use firmware_sim::plants::{Plant, Termination, MAX_PLANT_STATE};
+use firmware_sim::episode::{Episode, Start};
+use firmware_sim::plants::Plant;
 
 use crate::error::{Result, TrainError};
 
@@ -50,11 +50,12 @@ pub struct Samples {
 /// How random training actions are drawn: uniformly from the controller's action set.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ActionSet {
-    /// Each variable uniformly from `levels` evenly spaced values including both ends
-    /// (the `2^N` BAS grid, or an exhaustive controller's `K`).
+    /// Each variable uniformly from its own grid: the `2^N` values of a BAS search, or
+    /// an exhaustive controller's `K`, as the runtime's `ActionSpace::value_of` gives
+    /// them (skew included), so that every drawn action is one the controller can take.
     Grid {
-        /// `(lo, hi, levels)` per variable.
-        vars: Vec<(f64, f64, u32)>,
+        /// The grid's values, per variable (at least one each).
+        vars: Vec<Vec<f64>>,
     },
     /// Uniformly one of these action vectors (a discrete controller's set).
     Listed(Vec<Vec<f64>>),
@@ -65,16 +66,10 @@ impl ActionSet {
         out.clear();
         match self {
             ActionSet::Grid { vars } => {
-                for &(lo, hi, levels) in vars {
+                for values in vars {
+                    let levels = u32::try_from(values.len()).unwrap_or(u32::MAX);
                     let k = rng.random_range(0..levels.max(1));
-                    let v = if levels <= 1 {
-                        0.5 * (lo + hi)
-                    } else if k + 1 == levels {
-                        hi
-                    } else {
-                        lo + (hi - lo) * k as f64 / (levels - 1) as f64
-                    };
-                    out.push(v);
+                    out.push(values.get(k as usize).copied().unwrap_or_default());
                 }
             }
             ActionSet::Listed(list) => {
@@ -85,14 +80,6 @@ impl ActionSet {
             }
         }
     }
-}
-
-/// The random generator of episode `e` of a run seeded with `seed`: its own ChaCha
-/// stream, so episodes are reproducible one by one and independent of each other.
-pub fn episode_rng(seed: u64, e: u64) -> ChaCha8Rng {
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    r.set_stream(e);
-    r
 }
 
 /// Collects `episodes` random episodes: each starts at `plant.training_start` and takes
@@ -114,30 +101,27 @@ pub fn collect_with_progress(
     let sd = plant.state_dim();
     let mut rows = Vec::new();
     let mut a = Vec::new();
+    let horizon = plant.training_horizon();
     for e in 0..episodes {
-        let mut rng = episode_rng(seed, e as u64);
-        let mut s = [0f64; MAX_PLANT_STATE];
-        plant.training_start(&mut rng, &mut s[..sd]);
-        let horizon = plant.training_horizon();
+        let mut episode = Episode::new(plant, Start::Training, seed, e as u64);
         for t in 0..horizon {
-            set.draw(&mut rng, &mut a);
-            let mut next = [0f64; MAX_PLANT_STATE];
-            let out = plant.step(&s[..sd], &a, &mut rng, &mut next[..sd]);
-            let terminal = out.termination != Termination::Running;
+            set.draw(&mut episode.streams.action, &mut a);
+            let state = episode.state().to_vec();
+            let out = episode.step(&a);
+            let terminal = out.termination.is_terminal();
             rows.push(Transition {
                 episode: e as u32,
                 step: t as u32,
-                state: s[..sd].to_vec(),
+                state,
                 action: a.clone(),
                 reward: out.reward,
-                next: next[..sd].to_vec(),
+                next: episode.state().to_vec(),
                 terminal,
                 truncated: !terminal && t + 1 == horizon,
             });
             if terminal {
                 break;
             }
-            s = next;
         }
         progress.advance();
     }
@@ -324,8 +308,11 @@ mod test {
 
     fn grid(plant: &dyn Plant, bits: u8) -> ActionSet {
         let (lo, hi) = plant.action_range(0);
+        let n = 1u32 << bits;
         ActionSet::Grid {
-            vars: vec![(lo, hi, 1 << bits)],
+            vars: vec![(0..n)
+                .map(|k| lo + (hi - lo) * f64::from(k) / f64::from(n - 1))
+                .collect()],
         }
     }
 
