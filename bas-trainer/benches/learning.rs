@@ -9,11 +9,12 @@ use nalgebra::DMatrix;
 
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::progress::Silent;
-use bas_trainer::{dataset, expand, fqi, lspi, samples, Algo, Learner, TrainConfig};
+use bas_trainer::{dataset, expand, fqi, lspi, samples, Learner, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
 fn setup(episodes: usize) -> (TrainConfig, samples::Samples, dataset::Template) {
-    let cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let cfg =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
     let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
     let set = cfg.action_set().unwrap();
     let s = samples::collect(plant.as_ref(), episodes, &set, 1);
@@ -23,7 +24,7 @@ fn setup(episodes: usize) -> (TrainConfig, samples::Samples, dataset::Template) 
 
 fn benches(c: &mut Criterion) {
     let quiet = Silent;
-    let Learner::Lspi(lspi_cfg) = Learner::default_for(Algo::Lspi) else {
+    let Learner::Lspi(lspi_cfg) = Learner::default_for(LearnerKind::Lspi) else {
         unreachable!()
     };
     let (cfg, s, t) = setup(1000);

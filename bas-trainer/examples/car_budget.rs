@@ -18,7 +18,7 @@ use bas_trainer::experiment::evaluate_full;
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::{Architecture, Deploy, TreeEncoding};
 use bas_trainer::progress::Silent;
-use bas_trainer::{train, Algo, TrainConfig};
+use bas_trainer::{train, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
 fn main() {
@@ -44,8 +44,12 @@ fn main() {
     println!("budget_bytes seed blob_bytes format leaves_per_tree_max reached steps train_s");
     for seed in 1..=seeds {
         let plant = build(Domain::CarOnHill, &plant_config).unwrap();
-        let mut base =
-            TrainConfig::paper(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas).unwrap();
+        let mut base = TrainConfig::paper(
+            Domain::CarOnHill,
+            LearnerKind::FqiTrees,
+            ControllerChoice::Bas,
+        )
+        .unwrap();
         base.problem.set_bits(bits);
         base.problem.learner.set_iterations(iterations);
         if let Architecture::Trees { trees: t, .. } = &mut base.problem.architecture {

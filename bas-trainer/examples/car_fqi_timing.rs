@@ -9,7 +9,7 @@ use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::{Architecture, FqiTreesConfig};
 use bas_trainer::progress::Silent;
 use bas_trainer::samples::{self, Samples};
-use bas_trainer::{train, Algo, Learner, TrainConfig};
+use bas_trainer::{train, Learner, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
 fn main() {
@@ -17,8 +17,12 @@ fn main() {
     let n: usize = args.get(1).map_or(10_000, |s| s.parse().unwrap());
     let iterations: usize = args.get(2).map_or(50, |s| s.parse().unwrap());
     let trees: usize = args.get(3).map_or(50, |s| s.parse().unwrap());
-    let mut cfg =
-        TrainConfig::paper(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas).unwrap();
+    let mut cfg = TrainConfig::paper(
+        Domain::CarOnHill,
+        LearnerKind::FqiTrees,
+        ControllerChoice::Bas,
+    )
+    .unwrap();
     cfg.problem.learner = Learner::FqiTrees(FqiTreesConfig {
         iterations,
         tolerance: 0.0,

@@ -6,7 +6,7 @@
 //! `cargo run --release -p bas-trainer --example failures -- <seed> [episodes] [--mirror]`
 use bas_runtime::{Controller, Policy};
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::{samples, train, Algo, TrainConfig};
+use bas_trainer::{samples, train, LearnerKind, TrainConfig};
 use firmware_sim::closed_loop::{run, LoopConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
@@ -14,8 +14,8 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let seed: u64 = args.first().map_or(36, |s| s.parse().expect("seed"));
     let episodes: usize = args.get(1).map_or(1000, |s| s.parse().expect("episodes"));
-    let mut cfg =
-        TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).expect("spec");
+    let mut cfg = TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas)
+        .expect("spec");
     cfg.mirror = args.iter().any(|a| a == "--mirror");
     let noise = |n| PlantConfig {
         noise: Some(n),

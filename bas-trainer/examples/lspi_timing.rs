@@ -3,11 +3,12 @@
 use std::time::Instant;
 
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::{dataset, expand, lspi, samples, Algo, Learner, TrainConfig};
+use bas_trainer::{dataset, expand, lspi, samples, Learner, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
 fn main() {
-    let cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let cfg =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
     let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
     let Learner::Lspi(lspi_cfg) = &cfg.problem.learner else {
         unreachable!("the pendulum spec learns with LSPI")

@@ -1,15 +1,15 @@
 use bas_runtime::{Controller, Policy};
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::{train_random, Algo, TrainConfig};
+use bas_trainer::{train_random, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 use firmware_sim::{run, LoopConfig};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let algo: Algo = args
+    let algo: LearnerKind = args
         .get(1)
         .map(|s| s.parse().unwrap())
-        .unwrap_or(Algo::Lspi);
+        .unwrap_or(LearnerKind::Lspi);
     let ctl: ControllerChoice = args
         .get(2)
         .map(|s| s.parse().unwrap())

@@ -11,7 +11,7 @@
 //! Seeds run in parallel; the last two lines summarise each noise level.
 use bas_runtime::{Controller, Policy, RbfKernel};
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::{samples, train, Algo, TrainConfig};
+use bas_trainer::{samples, train, LearnerKind, TrainConfig};
 use firmware_sim::closed_loop::{run, LoopConfig};
 use firmware_sim::plants::{build, Domain, Outcome, Plant, PlantConfig, PlantSpec};
 use rayon::prelude::*;
@@ -71,7 +71,9 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let episodes: usize = args.get(1).map_or(1000, |s| s.parse().unwrap());
     let seeds: u64 = args.get(2).map_or(10, |s| s.parse().unwrap());
-    let algo: Algo = args.get(3).map_or(Algo::Lspi, |s| s.parse().unwrap());
+    let algo: LearnerKind = args
+        .get(3)
+        .map_or(LearnerKind::Lspi, |s| s.parse().unwrap());
     let ctl: ControllerChoice = args
         .get(4)
         .map_or(ControllerChoice::Bas, |s| s.parse().unwrap());

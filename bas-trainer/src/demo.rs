@@ -8,7 +8,7 @@ use firmware_sim::plants::{build, Domain, PlantConfig};
 
 use crate::presets::ControllerChoice;
 use crate::progress::Silent;
-use crate::{atomic, Algo, Result, TrainConfig};
+use crate::{atomic, LearnerKind, Result, TrainConfig};
 
 /// One line of the demo's table.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,7 +44,7 @@ pub fn run(out: &Path, episodes: usize, test_episodes: usize, seed: u64) -> Resu
     ];
     let mut rows = Vec::new();
     for (name, controller, file, paper) in cases {
-        let cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, controller)?;
+        let cfg = TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, controller)?;
         let plant = build(Domain::Pendulum, &PlantConfig::default())?;
         let trained = crate::train_random(plant.as_ref(), &cfg, episodes, seed, &Silent)?;
         atomic::write(&out.join(file), &trained.blob)?;

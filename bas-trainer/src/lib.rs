@@ -35,6 +35,6 @@ pub mod train;
 pub mod trees;
 
 pub use error::{Result, TrainError};
-pub use problem::{Algo, Learner, Problem};
+pub use problem::{Learner, LearnerKind, Problem};
 pub use progress::Progress;
 pub use train::{train, train_random, TrainConfig, Trained};

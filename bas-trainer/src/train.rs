@@ -10,7 +10,7 @@ use crate::expand::{expand, expand_sequential};
 use crate::fqi::{self, FqiReport, TreeData};
 use crate::lspi::{self, LspiReport};
 use crate::presets::ControllerChoice;
-use crate::problem::{Algo, Architecture, Learner, Problem, SettingError};
+use crate::problem::{Architecture, Learner, LearnerKind, Problem, SettingError};
 use crate::progress::Progress;
 use crate::samples::{ActionSet, Samples};
 
@@ -41,9 +41,9 @@ impl TrainConfig {
     /// `algo`. An algorithm other than the spec's keeps the spec's architecture and takes
     /// the algorithm's default settings; one that cannot learn that architecture (LSPI on
     /// the car's trees, Extra-Trees on the pendulum's grid) is refused, not swapped.
-    pub fn paper(domain: Domain, algo: Algo, controller: ControllerChoice) -> Result<Self> {
+    pub fn paper(domain: Domain, algo: LearnerKind, controller: ControllerChoice) -> Result<Self> {
         let mut problem = Problem::paper(domain);
-        if problem.learner.algo() != algo {
+        if problem.learner.kind() != algo {
             problem.learner = Learner::default_for(algo);
         }
         problem.controller = controller;
@@ -284,7 +284,7 @@ pub fn train(samples: &Samples, cfg: &TrainConfig, progress: &dyn Progress) -> R
             return Err(TrainError::Budget {
                 needed: blob.len(),
                 budget,
-                what: format!("the {} policy as trained", problem.learner.algo()),
+                what: format!("the {} policy as trained", problem.learner.kind()),
             });
         }
     }

@@ -12,7 +12,7 @@ use bas_trainer::problem::{Architecture, Deploy, Problem, TreeEncoding};
 use bas_trainer::progress::Silent;
 use bas_trainer::samples::collect;
 use bas_trainer::trees::{fit, fit_coded, Coding, ExtraTreesParams};
-use bas_trainer::{train, Algo, TrainConfig, TrainError};
+use bas_trainer::{train, LearnerKind, TrainConfig, TrainError};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
 /// splitmix64 in [-1, 1).
@@ -28,8 +28,12 @@ fn uniform(state: &mut u64) -> f32 {
 /// The car problem at 0.5 s with `trees` trees, `bits` bits and `iterations` FQI
 /// iterations, and 200 random episodes of it.
 fn car(trees: usize, bits: u8, iterations: usize) -> (TrainConfig, bas_trainer::samples::Samples) {
-    let mut cfg =
-        TrainConfig::paper(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas).unwrap();
+    let mut cfg = TrainConfig::paper(
+        Domain::CarOnHill,
+        LearnerKind::FqiTrees,
+        ControllerChoice::Bas,
+    )
+    .unwrap();
     cfg.problem.set_bits(bits);
     cfg.problem.learner.set_iterations(iterations);
     if let Architecture::Trees { trees: t, .. } = &mut cfg.problem.architecture {
@@ -257,7 +261,8 @@ fn a_budget_too_small_is_refused_with_both_numbers() {
         "{msg}"
     );
     // A linear policy over its budget is refused the same way, never truncated.
-    let mut lspi = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let mut lspi =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
     lspi.problem.deploy.max_blob_bytes = Some(100);
     let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
     let s = collect(plant.as_ref(), 20, &lspi.action_set().unwrap(), 1);

@@ -6,7 +6,7 @@ use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::Architecture;
 use bas_trainer::progress::Silent;
 use bas_trainer::samples::{Samples, Transition};
-use bas_trainer::{train, Algo, Learner, Problem, TrainConfig};
+use bas_trainer::{train, Learner, LearnerKind, Problem, TrainConfig};
 use firmware_sim::plants::Domain;
 
 fn t(state: [f64; 2], action: f64, reward: f64, next: [f64; 2], terminal: bool) -> Transition {
@@ -69,18 +69,18 @@ fn degenerate_data_gives_a_valid_policy_or_a_clear_error() {
     let quiet = Silent;
     for (name, samples) in sets() {
         for (algo, controller) in [
-            (Algo::Lspi, ControllerChoice::Bas),
-            (Algo::Fqi, ControllerChoice::Bas),
-            (Algo::Lspi, ControllerChoice::Discrete(3)),
-            (Algo::Lspi, ControllerChoice::Exhaustive(5)),
-            (Algo::Lspi, ControllerChoice::Aam),
-            (Algo::FqiTrees, ControllerChoice::Bas),
+            (LearnerKind::Lspi, ControllerChoice::Bas),
+            (LearnerKind::Fqi, ControllerChoice::Bas),
+            (LearnerKind::Lspi, ControllerChoice::Discrete(3)),
+            (LearnerKind::Lspi, ControllerChoice::Exhaustive(5)),
+            (LearnerKind::Lspi, ControllerChoice::Aam),
+            (LearnerKind::FqiTrees, ControllerChoice::Bas),
         ] {
             let mut problem = Problem::paper(Domain::Pendulum);
             problem.controller = controller;
             problem.learner = Learner::default_for(algo);
             problem.learner.set_iterations(20);
-            if algo == Algo::FqiTrees {
+            if algo == LearnerKind::FqiTrees {
                 problem.architecture = Architecture::Trees {
                     trees: 3,
                     n_min: 2,
@@ -110,7 +110,8 @@ fn degenerate_data_gives_a_valid_policy_or_a_clear_error() {
 #[test]
 fn empty_and_mismatched_samples_are_refused() {
     let quiet = Silent;
-    let cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let cfg =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
     let empty = Samples {
         state_dim: 2,
         action_dim: 1,
@@ -126,7 +127,12 @@ fn empty_and_mismatched_samples_are_refused() {
         .unwrap_err()
         .to_string()
         .contains("NaN"));
-    let car = TrainConfig::paper(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas).unwrap();
+    let car = TrainConfig::paper(
+        Domain::CarOnHill,
+        LearnerKind::FqiTrees,
+        ControllerChoice::Bas,
+    )
+    .unwrap();
     let mut three = sets().remove(0).1;
     three.state_dim = 3;
     for r in &mut three.rows {

@@ -3,7 +3,7 @@
 use bas_runtime::{Controller, Policy, SimCounter, UNLIMITED};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::progress::Silent;
-use bas_trainer::{samples, train, train_random, Algo, TrainConfig};
+use bas_trainer::{samples, train, train_random, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
 /// Fraction of a grid of states at which the decision for `-s` is the mirror of the
@@ -29,7 +29,8 @@ fn mirrored_fraction(blob: &[u8]) -> f64 {
 
 #[test]
 fn mirror_images_make_the_pendulum_policy_symmetric() {
-    let mut cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let mut cfg =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
     let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
     let set = cfg.action_set().unwrap();
     let data = samples::collect(plant.as_ref(), 150, &set, 3);
@@ -51,8 +52,12 @@ fn mirror_images_make_the_pendulum_policy_symmetric() {
 
 #[test]
 fn mirror_is_refused_for_the_car() {
-    let mut cfg =
-        TrainConfig::paper(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas).unwrap();
+    let mut cfg = TrainConfig::paper(
+        Domain::CarOnHill,
+        LearnerKind::FqiTrees,
+        ControllerChoice::Bas,
+    )
+    .unwrap();
     cfg.mirror = true;
     let plant = build(Domain::CarOnHill, &PlantConfig::default()).unwrap();
     let err = train_random(plant.as_ref(), &cfg, 3, 0, &Silent).unwrap_err();

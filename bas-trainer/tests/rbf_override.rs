@@ -3,12 +3,13 @@
 use bas_runtime::{Basis, BasisSpec, Policy, RbfKernel};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::progress::Silent;
-use bas_trainer::{samples, train, Algo, TrainConfig};
+use bas_trainer::{samples, train, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 
 #[test]
 fn the_preset_grid_takes_the_given_kernel_and_width() {
-    let mut cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let mut cfg =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
     let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
     let preset = cfg.template().unwrap().spec;
     cfg.set_rbf(RbfKernel::Gaussian, 2.0).unwrap();
@@ -47,14 +48,19 @@ fn the_preset_grid_takes_the_given_kernel_and_width() {
 
 #[test]
 fn an_rbf_kernel_needs_a_preset_grid_and_a_positive_width() {
-    let mut cfg =
-        TrainConfig::paper(Domain::DoubleIntegrator, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let mut cfg = TrainConfig::paper(
+        Domain::DoubleIntegrator,
+        LearnerKind::Lspi,
+        ControllerChoice::Bas,
+    )
+    .unwrap();
     let Err(e) = cfg.set_rbf(RbfKernel::Gaussian, 1.0) else {
         panic!("an RBF kernel for the polynomial spec was accepted");
     };
     let e = e.to_string();
     assert!(e.contains("of an rbf architecture"), "{e}");
-    let mut cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas).unwrap();
+    let mut cfg =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
     for bad in [0.0, -1.0, f32::NAN] {
         let Err(e) = cfg.set_rbf(RbfKernel::Distance, bad) else {
             panic!("sigma {bad} was accepted");

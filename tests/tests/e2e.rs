@@ -7,13 +7,13 @@ use bas_trainer::dataset::{block_values, input, push_features, weight_bytes};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::{Architecture, Levels};
 use bas_trainer::progress::Silent;
-use bas_trainer::{train_random, Algo, Learner, TrainConfig, Trained};
+use bas_trainer::{train_random, Learner, LearnerKind, TrainConfig, Trained};
 use firmware_sim::closed_loop::{run, LoopConfig, Report};
 use firmware_sim::plants::{build, Domain, PlantConfig};
 use rand::{Rng, SeedableRng};
 
 /// The paper's problem for `domain` with `controller` learned by `algo`.
-fn paper(domain: Domain, algo: Algo, controller: ControllerChoice) -> TrainConfig {
+fn paper(domain: Domain, algo: LearnerKind, controller: ControllerChoice) -> TrainConfig {
     TrainConfig::paper(domain, algo, controller).unwrap()
 }
 
@@ -66,7 +66,7 @@ fn noise(n: f64) -> PlantConfig {
 /// of 3,000 steps.
 #[test]
 fn pendulum_bas_lspi_balances_with_little_force() {
-    let cfg = paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas);
+    let cfg = paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas);
     let trained = train(&cfg, Domain::Pendulum, 1000, 11);
     let lspi = trained.report.lspi.as_ref().unwrap();
     assert!(lspi.converged && lspi.iterations <= 20, "{lspi:?}");
@@ -101,7 +101,11 @@ fn pendulum_bas_lspi_balances_with_little_force() {
     assert_eq!(train(&cfg, Domain::Pendulum, 1000, 11).blob, trained.blob);
 
     // Three actions balance too, with much more force.
-    let three = paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Discrete(3));
+    let three = paper(
+        Domain::Pendulum,
+        LearnerKind::Lspi,
+        ControllerChoice::Discrete(3),
+    );
     let t3 = train(&three, Domain::Pendulum, 1000, 11);
     let r3 = evaluate(&t3, Domain::Pendulum, noise(10.0), 100, 5);
     assert!(r3.success_rate >= 0.9, "3 actions: {}", r3.success_rate);
@@ -116,7 +120,7 @@ fn pendulum_bas_lspi_balances_with_little_force() {
 
 #[test]
 fn pendulum_bas_fqi_least_squares_balances() {
-    let mut cfg = paper(Domain::Pendulum, Algo::Fqi, ControllerChoice::Bas);
+    let mut cfg = paper(Domain::Pendulum, LearnerKind::Fqi, ControllerChoice::Bas);
     cfg.problem.learner.set_iterations(300);
     let trained = train(&cfg, Domain::Pendulum, 1000, 11);
     let r = evaluate(&trained, Domain::Pendulum, noise(10.0), 20, 5);
@@ -133,7 +137,7 @@ fn pendulum_bas_fqi_least_squares_balances() {
 /// search replayed with them equals `decide`.
 #[test]
 fn trainer_and_runtime_decide_alike() {
-    let cfg = paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas);
+    let cfg = paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas);
     let trained = train(&cfg, Domain::Pendulum, 200, 3);
     let policy = Policy::new_checked(&trained.blob).unwrap();
     let nf = policy.basis().features();
@@ -187,7 +191,7 @@ fn trainer_and_runtime_decide_alike() {
 /// query, and the search replayed with it equals `decide`. Learned by LSPI and FQI.
 #[test]
 fn trainer_and_runtime_decide_alike_sequentially() {
-    for algo in [Algo::Lspi, Algo::Fqi] {
+    for algo in [LearnerKind::Lspi, LearnerKind::Fqi] {
         let mut problem = bas_trainer::Problem::paper(Domain::Bicycle);
         problem.controller = ControllerChoice::BasSeq;
         problem.architecture = Architecture::Polynomial {
@@ -258,7 +262,11 @@ fn trainer_and_runtime_decide_alike_sequentially() {
 fn double_integrator_bas_beats_discrete() {
     let episodes = 300;
     let bas = train(
-        &paper(Domain::DoubleIntegrator, Algo::Lspi, ControllerChoice::Bas),
+        &paper(
+            Domain::DoubleIntegrator,
+            LearnerKind::Lspi,
+            ControllerChoice::Bas,
+        ),
         Domain::DoubleIntegrator,
         episodes,
         4,
@@ -268,7 +276,7 @@ fn double_integrator_bas_beats_discrete() {
         let d = train(
             &paper(
                 Domain::DoubleIntegrator,
-                Algo::Lspi,
+                LearnerKind::Lspi,
                 ControllerChoice::Discrete(m),
             ),
             Domain::DoubleIntegrator,
@@ -288,7 +296,11 @@ fn double_integrator_bas_beats_discrete() {
 #[test]
 fn car_on_the_hill_bas_fqi_trees_reaches_the_goal() {
     // 0.5 s control period: a handful of steps to the goal, so a small FQI suffices.
-    let mut cfg = paper(Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::Bas);
+    let mut cfg = paper(
+        Domain::CarOnHill,
+        LearnerKind::FqiTrees,
+        ControllerChoice::Bas,
+    );
     let slow = PlantConfig {
         period: Some(0.5),
         noise: None,
@@ -309,24 +321,32 @@ fn every_controller_trains_exports_and_runs() {
     let cases = [
         (
             Domain::Pendulum,
-            Algo::Lspi,
+            LearnerKind::Lspi,
             ControllerChoice::Exhaustive(5),
         ),
-        (Domain::Pendulum, Algo::Lspi, ControllerChoice::Aam),
-        (Domain::Pendulum, Algo::Fqi, ControllerChoice::Discrete(3)),
+        (Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Aam),
+        (
+            Domain::Pendulum,
+            LearnerKind::Fqi,
+            ControllerChoice::Discrete(3),
+        ),
         (
             Domain::DoubleIntegrator,
-            Algo::Fqi,
+            LearnerKind::Fqi,
             ControllerChoice::Exhaustive(9),
         ),
         (
             Domain::CarOnHill,
-            Algo::FqiTrees,
+            LearnerKind::FqiTrees,
             ControllerChoice::Discrete(2),
         ),
-        (Domain::CarOnHill, Algo::Lspi, ControllerChoice::Bas),
-        (Domain::Pendulum, Algo::Fqi, ControllerChoice::BasSeq),
-        (Domain::CarOnHill, Algo::FqiTrees, ControllerChoice::BasSeq),
+        (Domain::CarOnHill, LearnerKind::Lspi, ControllerChoice::Bas),
+        (Domain::Pendulum, LearnerKind::Fqi, ControllerChoice::BasSeq),
+        (
+            Domain::CarOnHill,
+            LearnerKind::FqiTrees,
+            ControllerChoice::BasSeq,
+        ),
     ];
     for (domain, algo, controller) in cases {
         let mut problem = bas_trainer::Problem::paper(domain);
@@ -335,7 +355,7 @@ fn every_controller_trains_exports_and_runs() {
         if let Architecture::Trees { trees, .. } = &mut problem.architecture {
             *trees = 5;
         }
-        if algo == Algo::Lspi && domain == Domain::CarOnHill {
+        if algo == LearnerKind::Lspi && domain == Domain::CarOnHill {
             // The car's spec has trees; LSPI learns it over a grid the user gives.
             problem.architecture = Architecture::Rbf {
                 math: bas_runtime::MathKernel::Exact,
@@ -345,7 +365,7 @@ fn every_controller_trains_exports_and_runs() {
                 levels: Levels::Count(5),
             };
         }
-        if algo != Algo::Lspi {
+        if algo != LearnerKind::Lspi {
             problem.learner.set_iterations(30);
         }
         let trained = train(&TrainConfig::new(problem), domain, 50, 1);

@@ -183,7 +183,7 @@ fn main() -> Result<(), Error> {
     let mut base = if car {
         TrainConfig::paper(
             Domain::CarOnHill,
-            bas_trainer::Algo::FqiTrees,
+            bas_trainer::LearnerKind::FqiTrees,
             ControllerChoice::Bas,
         )?
     } else {

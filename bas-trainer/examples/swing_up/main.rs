@@ -152,7 +152,7 @@ fn main() -> Result<(), Error> {
     );
     println!(
         "training:      {train_time:.1} s with {} ({})",
-        p.learner.algo(),
+        p.learner.kind(),
         learner_summary(&trained.report)
     );
     println!(

@@ -18,7 +18,7 @@ use crate::error::Result;
 use crate::plot::{self, LineChart};
 use crate::presets::ControllerChoice;
 use crate::progress::Silent;
-use crate::{train_random, Algo, TrainConfig};
+use crate::{train_random, LearnerKind, TrainConfig};
 
 /// Settings of the anytime experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -60,7 +60,7 @@ impl Protocol {
 
     /// Runs one job.
     pub fn run_job(&self, job: &Job) -> Result<Vec<Record>> {
-        let cfg = TrainConfig::paper(Domain::Pendulum, Algo::Lspi, ControllerChoice::Bas)?;
+        let cfg = TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas)?;
         let train_plant = build(Domain::Pendulum, &PlantConfig::default())?;
         // The same controller as the pendulum experiment's `bas/lspi` of this repetition.
         let train_seed = derive_seed(self.common.seed, "pendulum-train", &[job.rep as u64]);

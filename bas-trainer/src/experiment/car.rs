@@ -27,7 +27,7 @@ use crate::presets::ControllerChoice;
 use crate::problem::Architecture;
 use crate::progress::Silent;
 use crate::samples::{collect, ActionSet, Samples};
-use crate::{train, Algo, TrainConfig};
+use crate::{train, LearnerKind, TrainConfig};
 
 /// Settings of the car-on-the-hill experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -133,8 +133,8 @@ impl Protocol {
         let (period, horizon) = self.periods[p];
         let ctl = &self.controllers[c];
         let n = self.samples[s];
-        let (choice, _) = super::parse_series(ctl, Algo::FqiTrees)?;
-        let mut cfg = TrainConfig::paper(Domain::CarOnHill, Algo::FqiTrees, choice)?;
+        let (choice, _) = super::parse_series(ctl, LearnerKind::FqiTrees)?;
+        let mut cfg = TrainConfig::paper(Domain::CarOnHill, LearnerKind::FqiTrees, choice)?;
         let plant_config = PlantConfig {
             noise: None,
             period: Some(period),

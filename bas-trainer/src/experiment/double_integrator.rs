@@ -24,7 +24,7 @@ use super::{
 use crate::error::Result;
 use crate::plot::{self, LineChart};
 use crate::progress::Silent;
-use crate::{train_random, Algo, TrainConfig};
+use crate::{train_random, LearnerKind, TrainConfig};
 
 /// Settings of the double-integrator experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -100,7 +100,7 @@ impl Protocol {
     pub fn run_job(&self, job: &Job) -> Result<Vec<Record>> {
         let ctl = &self.controllers[job.task / self.curve_episodes.len()];
         let episodes = self.curve_episodes[job.task % self.curve_episodes.len()];
-        let (choice, algo) = super::parse_series(ctl, Algo::Lspi)?;
+        let (choice, algo) = super::parse_series(ctl, LearnerKind::Lspi)?;
         let cfg = TrainConfig::paper(Domain::DoubleIntegrator, algo, choice)?;
         let seed = derive_seed(self.common.seed, "di-train", &[job.rep as u64]);
         let plant = build(Domain::DoubleIntegrator, &PlantConfig::default())?;

@@ -503,8 +503,8 @@ impl FromStr for Protocol {
 /// Parses a series name `controller[/algo]` (e.g. `bas/fqi`, `discrete:3`).
 pub fn parse_series(
     s: &str,
-    default: crate::Algo,
-) -> Result<(crate::presets::ControllerChoice, crate::Algo)> {
+    default: crate::LearnerKind,
+) -> Result<(crate::presets::ControllerChoice, crate::LearnerKind)> {
     match s.split_once('/') {
         Some((c, a)) => Ok((c.parse()?, a.parse()?)),
         None => Ok((s.parse()?, default)),

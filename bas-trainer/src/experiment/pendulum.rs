@@ -25,7 +25,7 @@ use super::{derive_seed, evaluate_full, mean_ci, Headline, Job, Record, Repetiti
 use crate::error::Result;
 use crate::plot::{self, HistPanel, LineChart};
 use crate::progress::Silent;
-use crate::{train_random, Algo, Learner, TrainConfig, Trained};
+use crate::{train_random, Learner, LearnerKind, TrainConfig, Trained};
 
 /// Settings of the pendulum experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -145,7 +145,7 @@ impl Protocol {
     }
 
     fn config(&self, series: &str) -> Result<TrainConfig> {
-        let (ctl, algo) = super::parse_series(series, Algo::Lspi)?;
+        let (ctl, algo) = super::parse_series(series, LearnerKind::Lspi)?;
         let mut cfg = TrainConfig::paper(Domain::Pendulum, algo, ctl)?;
         if let Learner::Fqi(f) = &mut cfg.problem.learner {
             f.iterations = self.fqi_iterations;

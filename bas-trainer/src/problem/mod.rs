@@ -317,7 +317,7 @@ impl Default for FqiTreesConfig {
 
 /// The learning algorithms, by name: `lspi`, `fqi`, `fqi-trees`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Algo {
+pub enum LearnerKind {
     /// Least-Squares Policy Iteration.
     Lspi,
     /// Fitted Q-Iteration with least-squares regression.
@@ -326,30 +326,30 @@ pub enum Algo {
     FqiTrees,
 }
 
-impl Algo {
+impl LearnerKind {
     /// The name used in specs and on the command line.
     pub fn name(self) -> &'static str {
         match self {
-            Algo::Lspi => "lspi",
-            Algo::Fqi => "fqi",
-            Algo::FqiTrees => "fqi-trees",
+            LearnerKind::Lspi => "lspi",
+            LearnerKind::Fqi => "fqi",
+            LearnerKind::FqiTrees => "fqi-trees",
         }
     }
 }
 
-impl std::fmt::Display for Algo {
+impl std::fmt::Display for LearnerKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
     }
 }
 
-impl std::str::FromStr for Algo {
+impl std::str::FromStr for LearnerKind {
     type Err = SettingError;
     fn from_str(s: &str) -> Result<Self, SettingError> {
         match s {
-            "lspi" => Ok(Algo::Lspi),
-            "fqi" => Ok(Algo::Fqi),
-            "fqi-trees" => Ok(Algo::FqiTrees),
+            "lspi" => Ok(LearnerKind::Lspi),
+            "fqi" => Ok(LearnerKind::Fqi),
+            "fqi-trees" => Ok(LearnerKind::FqiTrees),
             _ => Err(SettingError::new(
                 "learner.kind",
                 s,
@@ -361,20 +361,20 @@ impl std::str::FromStr for Algo {
 
 impl Learner {
     /// Which algorithm this is.
-    pub fn algo(&self) -> Algo {
+    pub fn kind(&self) -> LearnerKind {
         match self {
-            Learner::Lspi(_) => Algo::Lspi,
-            Learner::Fqi(_) => Algo::Fqi,
-            Learner::FqiTrees(_) => Algo::FqiTrees,
+            Learner::Lspi(_) => LearnerKind::Lspi,
+            Learner::Fqi(_) => LearnerKind::Fqi,
+            Learner::FqiTrees(_) => LearnerKind::FqiTrees,
         }
     }
 
     /// `algo` with its default settings.
-    pub fn default_for(algo: Algo) -> Learner {
+    pub fn default_for(algo: LearnerKind) -> Learner {
         match algo {
-            Algo::Lspi => Learner::Lspi(LspiConfig::default()),
-            Algo::Fqi => Learner::Fqi(FqiConfig::default()),
-            Algo::FqiTrees => Learner::FqiTrees(FqiTreesConfig::default()),
+            LearnerKind::Lspi => Learner::Lspi(LspiConfig::default()),
+            LearnerKind::Fqi => Learner::Fqi(FqiConfig::default()),
+            LearnerKind::FqiTrees => Learner::FqiTrees(FqiTreesConfig::default()),
         }
     }
 
@@ -681,8 +681,8 @@ impl Problem {
                 ),
             ));
         }
-        match (&self.architecture, self.learner.algo()) {
-            (Architecture::Trees { .. }, Algo::FqiTrees) => {}
+        match (&self.architecture, self.learner.kind()) {
+            (Architecture::Trees { .. }, LearnerKind::FqiTrees) => {}
             (Architecture::Trees { .. }, a) => {
                 return Err(SettingError::new(
                     "learner.kind",
@@ -690,7 +690,7 @@ impl Problem {
                     "fqi-trees for the trees architecture (lspi and fqi learn kind = \"rbf\" or \"polynomial\")",
                 ))
             }
-            (_, Algo::FqiTrees) => {
+            (_, LearnerKind::FqiTrees) => {
                 return Err(SettingError::new(
                     "learner.kind",
                     "fqi-trees",
@@ -702,7 +702,7 @@ impl Problem {
             }
             _ => {}
         }
-        if self.learner.algo() == Algo::FqiTrees
+        if self.learner.kind() == LearnerKind::FqiTrees
             && !matches!(
                 self.controller,
                 ControllerChoice::Bas

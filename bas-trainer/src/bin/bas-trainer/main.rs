@@ -19,7 +19,7 @@ use bas_trainer::logged::{self, Coverage, Logged};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::{paper_spec, Architecture, SettingError};
 use bas_trainer::samples::{collect_with_progress, Columns, Samples};
-use bas_trainer::{atomic, inspect, Algo, Problem, Result, TrainConfig, TrainError};
+use bas_trainer::{atomic, inspect, LearnerKind, Problem, Result, TrainConfig, TrainError};
 use clap::{Args, Parser, Subcommand};
 use firmware_sim::plants::{build, Domain, Plant, PlantConfig};
 
@@ -372,8 +372,8 @@ fn train_config(a: &TrainArgs) -> Result<(TrainConfig, Option<Box<dyn Plant>>)> 
         TrainError::Config(format!("--{name}: {e}"))
     };
     if let Some(algo) = &a.algo {
-        let algo: Algo = algo.parse().map_err(|e| flag("algo", e))?;
-        if problem.learner.algo() != algo {
+        let algo: LearnerKind = algo.parse().map_err(|e| flag("algo", e))?;
+        if problem.learner.kind() != algo {
             problem.learner = bas_trainer::Learner::default_for(algo);
         }
     }
@@ -406,8 +406,8 @@ fn train_config(a: &TrainArgs) -> Result<(TrainConfig, Option<Box<dyn Plant>>)> 
             }
         }
     }
-    let learner = problem.learner.algo();
-    let only = |name: &str, want: Algo| -> Result<()> {
+    let learner = problem.learner.kind();
+    let only = |name: &str, want: LearnerKind| -> Result<()> {
         if learner == want {
             Ok(())
         } else {
@@ -417,18 +417,18 @@ fn train_config(a: &TrainArgs) -> Result<(TrainConfig, Option<Box<dyn Plant>>)> 
         }
     };
     if let Some(n) = a.max_iterations {
-        only("max-iterations", Algo::Lspi)?;
+        only("max-iterations", LearnerKind::Lspi)?;
         problem.learner.set_iterations(n);
     }
     if let Some(n) = a.fqi_iterations {
-        if learner == Algo::Lspi {
-            only("fqi-iterations", Algo::Fqi)?;
+        if learner == LearnerKind::Lspi {
+            only("fqi-iterations", LearnerKind::Fqi)?;
         }
         problem.learner.set_iterations(n);
     }
     if let Some(r) = a.ridge {
-        if learner == Algo::FqiTrees {
-            only("ridge", Algo::Lspi)?;
+        if learner == LearnerKind::FqiTrees {
+            only("ridge", LearnerKind::Lspi)?;
         }
         problem.learner.set_ridge(r);
     }
@@ -551,8 +551,8 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
             ))
         }
     };
-    let pb = Bar::new(match cfg.problem.learner.algo() {
-        Algo::Lspi => "LSPI",
+    let pb = Bar::new(match cfg.problem.learner.kind() {
+        LearnerKind::Lspi => "LSPI",
         _ => "FQI",
     });
     let trained = bas_trainer::train(&samples, &cfg, &pb)?;
