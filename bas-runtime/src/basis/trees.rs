@@ -139,18 +139,13 @@ impl Trees<'_> {
                     if v.is_some() {
                         continue;
                     }
-                    let node = self.node(*i);
-                    if node.feature == LEAF {
-                        *v = Some(node.value);
-                        continue;
+                    match self.step(z, *i) {
+                        Ok(value) => *v = Some(value),
+                        Err(next) => {
+                            walking = true;
+                            *i = next;
+                        }
                     }
-                    walking = true;
-                    let x = z.get(node.feature as usize).copied().unwrap_or(0.0);
-                    *i = if x < node.value {
-                        *i + 1
-                    } else {
-                        node.right as usize
-                    };
                 }
                 if !walking {
                     break;
@@ -169,18 +164,27 @@ impl Trees<'_> {
         // Validation guarantees a leaf within MAX_TREE_DEPTH steps; the bound makes
         // termination independent of that guarantee.
         for _ in 0..MAX_TREE_DEPTH {
-            let node = self.node(i);
-            if node.feature == LEAF {
-                return node.value;
+            match self.step(z, i) {
+                Ok(value) => return value,
+                Err(next) => i = next,
             }
-            let x = z.get(node.feature as usize).copied().unwrap_or(0.0);
-            i = if x < node.value {
-                i + 1
-            } else {
-                node.right as usize
-            };
         }
         0.0
+    }
+
+    /// One step of a walk at node `i`: the leaf's value, or the child `z` goes to.
+    #[inline]
+    fn step(&self, z: &[f32], i: usize) -> Result<f32, usize> {
+        let node = self.node(i);
+        if node.feature == LEAF {
+            return Ok(node.value);
+        }
+        let x = z.get(node.feature as usize).copied().unwrap_or(0.0);
+        Err(if x < node.value {
+            i + 1
+        } else {
+            node.right as usize
+        })
     }
 }
 
@@ -203,8 +207,8 @@ pub(super) fn group_depths(
     Ok(worst)
 }
 
-/// [`Kind`] for a tree ensemble type (`Trees`, `CompactTrees`) with inherent `check`, `add_leaf_values`,
-/// `value`, `leaf_value` and `trees_per_block`, and its roots in `roots`.
+/// [`Kind`] for a tree ensemble type (`Trees`, `CompactTrees`) with inherent `check`,
+/// `add_leaf_values`, `value`, `leaf_value` and `trees_per_block`, and its roots in `roots`.
 macro_rules! tree_kind {
     ($t:ident) => {
         impl $crate::basis::Kind for $t<'_> {
