@@ -6,6 +6,12 @@
 //! The walk is the runtime's own: the same [`Search`], the same normalisation and the
 //! same block values ([`PolicyValues::block_values_from`]), so the path is the one
 //! `Controller::decide` takes.
+//!
+//! Given a reference action value (from a model: dynamic programming, an analytic
+//! solution), [`greedy_path_against`] also says, level by level, how often the policy's
+//! choice leads to the reference's best action, what the wrong ones cost, and how far the
+//! learned value is from the reference's: which levels lose the return, and whether the
+//! values' error grows down the search.
 
 use bas_runtime::trainer_support::PolicyValues;
 use bas_runtime::{ControllerKind, Policy, Search, MAX_ACTION_VARS, MAX_INPUTS};
@@ -44,6 +50,20 @@ pub struct LevelStats {
     pub noise: Option<f64>,
     /// Share of decisions whose gap is below its standard error: about a coin flip.
     pub within_noise: Option<f64>,
+    /// Against a reference ([`greedy_path_against`]; `None` without one).
+    pub reference: Option<ReferenceStats>,
+}
+
+/// One level's decisions against a reference action value `q`. A choice's reference
+/// value is the best `q` over the grid actions the search can still reach after it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ReferenceStats {
+    /// Share of decisions whose choice can still reach a reference-best action.
+    pub agrees: f64,
+    /// Mean reference value lost by the choice: the best choice's less the taken one's.
+    pub regret: f64,
+    /// Mean of the learned value of the choice taken less its reference value.
+    pub value_error: f64,
 }
 
 /// The diagnosis of a policy over a set of states.
@@ -59,8 +79,50 @@ pub struct PathReport {
     pub action_spread: Vec<f64>,
 }
 
+/// A reference action value `q(state, action)`, in the policy's units.
+pub type ActionValue<'q> = &'q dyn Fn(&[f32], &[f32]) -> f64;
+
 /// Walks the greedy search from every state of `states` and gathers [`PathReport`].
 pub fn greedy_path(policy: &Policy<'_>, states: &[Vec<f32>]) -> Result<PathReport, DiagnoseError> {
+    walk(policy, states, None)
+}
+
+/// [`greedy_path`], with every decision also judged by the reference action value
+/// `q(state, action)` (in the policy's units: the same rewards and discount). Each
+/// decision evaluates `q` at every grid action below each choice, so the cost is about
+/// `2^(bits + 1)` calls per state for one action variable, and the product of the
+/// variables' for several.
+pub fn greedy_path_against(
+    policy: &Policy<'_>,
+    states: &[Vec<f32>],
+    q: ActionValue<'_>,
+) -> Result<PathReport, DiagnoseError> {
+    walk(policy, states, Some(q))
+}
+
+/// The best `q(state, a)` over the grid actions `search` can still reach.
+fn best_below(search: &Search, state: &[f32], q: ActionValue<'_>) -> f64 {
+    if search.done() {
+        let mut a = [0f32; MAX_ACTION_VARS];
+        search.values(&mut a);
+        return q(state, &a[..search.points().len()]);
+    }
+    let allowed = search.allowed_mask();
+    (0..search.choices())
+        .filter(|&c| allowed & (1 << c) != 0)
+        .map(|c| {
+            let mut child = search.clone();
+            child.apply(c);
+            best_below(&child, state, q)
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+fn walk(
+    policy: &Policy<'_>,
+    states: &[Vec<f32>],
+    q: Option<ActionValue<'_>>,
+) -> Result<PathReport, DiagnoseError> {
     let levels = match policy.controller() {
         ControllerKind::Bas => false,
         ControllerKind::BasLevels => true,
@@ -80,6 +142,8 @@ pub fn greedy_path(policy: &Policy<'_>, states: &[Vec<f32>]) -> Result<PathRepor
         _ => 0,
     };
     let mut sums = vec![[0f64; 5]; steps];
+    // Per level: agreements, regret, value error (against the reference).
+    let mut judged = vec![[0f64; 3]; steps];
     let mut chosen: Vec<Vec<f64>> = vec![Vec::with_capacity(states.len()); n];
     let mut leaves = vec![0f32; per_block];
     for s in states {
@@ -128,6 +192,24 @@ pub fn greedy_path(policy: &Policy<'_>, states: &[Vec<f32>]) -> Result<PathRepor
                 }
                 acc[4] += 1.0;
             }
+            if let Some(q) = q {
+                let mut best_ref = f64::NEG_INFINITY;
+                let mut taken_ref = f64::NEG_INFINITY;
+                for c in (0..group).filter(|&c| allowed & (1 << c) != 0) {
+                    let mut child = search.clone();
+                    child.apply(c);
+                    let r = best_below(&child, s, q);
+                    best_ref = best_ref.max(r);
+                    if c == best {
+                        taken_ref = r;
+                    }
+                }
+                let j = &mut judged[usize::from(step)];
+                // Equal to the best: either way the best action is still reachable.
+                j[0] += f64::from(u8::from(taken_ref >= best_ref));
+                j[1] += best_ref - taken_ref;
+                j[2] += f64::from(v) - taken_ref;
+            }
             search.apply(best);
         }
         search.values(&mut a);
@@ -141,8 +223,9 @@ pub fn greedy_path(policy: &Policy<'_>, states: &[Vec<f32>]) -> Result<PathRepor
         states: states.len(),
         levels: sums
             .iter()
+            .zip(&judged)
             .enumerate()
-            .map(|(l, acc)| {
+            .map(|(l, (acc, j))| {
                 let compared = acc[4].max(1.0);
                 LevelStats {
                     level: l as u8,
@@ -150,6 +233,11 @@ pub fn greedy_path(policy: &Policy<'_>, states: &[Vec<f32>]) -> Result<PathRepor
                     gap: acc[1] / compared,
                     noise: (per_block > 0).then(|| acc[2] / compared),
                     within_noise: (per_block > 0).then(|| acc[3] / compared),
+                    reference: q.map(|_| ReferenceStats {
+                        agrees: j[0] / m,
+                        regret: j[1] / m,
+                        value_error: j[2] / m,
+                    }),
                 }
             })
             .collect(),

@@ -6,7 +6,7 @@
 //! per level.
 
 use bas_runtime::{Controller, Policy, SimCounter, UNLIMITED};
-use bas_trainer::diagnose::{greedy_path, DiagnoseError};
+use bas_trainer::diagnose::{greedy_path, greedy_path_against, DiagnoseError};
 use bas_trainer::progress::Silent;
 use bas_trainer::samples::{Samples, Transition};
 use bas_trainer::{train, Learner, Problem, TrainConfig, TrainError};
@@ -153,6 +153,49 @@ fn the_diagnosis_walks_the_controllers_path() {
         greedy_path(&policy, &[]).unwrap_err(),
         DiagnoseError::NoStates
     );
+}
+
+#[test]
+fn the_diagnosis_judges_each_level_against_a_reference() {
+    let p = problem(|p| fqi(p).siblings = true);
+    let trained = train(&bandit(), &TrainConfig::new(p), &Silent).unwrap();
+    let policy = Policy::new_checked(&trained.blob).unwrap();
+    let states: Vec<Vec<f32>> = vec![vec![0.2], vec![0.5]];
+    // The problem's own action value: every decision leads to the best action, loses
+    // nothing, and the learned values are the reference's.
+    let truth = |_: &[f32], a: &[f32]| -(f64::from(a[0]) - 0.4).powi(2);
+    let report = greedy_path_against(&policy, &states, &truth).unwrap();
+    for l in &report.levels {
+        let r = l.reference.unwrap();
+        assert_eq!(r.agrees, 1.0, "{l:?}");
+        assert!(r.regret.abs() < 1e-12, "{l:?}");
+        assert!(r.value_error.abs() < 1e-4, "{l:?}");
+    }
+    // A reference that wants the other end: the first decision ("increase") is wrong by
+    // the best value below "decrease" less the best below "increase".
+    let other = |_: &[f32], a: &[f32]| -(f64::from(a[0]) + 0.4).powi(2);
+    let report = greedy_path_against(&policy, &states, &other).unwrap();
+    let first = report.levels[0].reference.unwrap();
+    let grid: Vec<f64> = {
+        let space = policy.actions()[0];
+        (0..space.levels())
+            .map(|k| f64::from(space.grid_value(k)))
+            .collect()
+    };
+    let best_of = |v: &[f64]| {
+        v.iter()
+            .map(|&a| -(a + 0.4f64).powi(2))
+            .fold(f64::MIN, f64::max)
+    };
+    assert_eq!(first.agrees, 0.0);
+    let regret = best_of(&grid[..4]) - best_of(&grid[4..]);
+    assert!(
+        (first.regret - regret).abs() < 1e-9,
+        "{first:?} want {regret}"
+    );
+    assert!(greedy_path(&policy, &states).unwrap().levels[0]
+        .reference
+        .is_none());
 }
 
 #[test]

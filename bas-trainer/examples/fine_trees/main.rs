@@ -20,7 +20,9 @@
 //! - keys: `transitions` (swing-up 30000, car 10000), `trees` (10), `n_min` (swing-up 10,
 //!   car 2), `horizon` (environment steps FQI must resolve: swing-up 30, car 40; the
 //!   paper's scheme gets `bits x horizon` iterations, a backward sweep `horizon`),
-//!   `diagnose=1` (print the greedy path's levels for the first set).
+//!   `diagnose=1` (print the greedy path's levels for the first set; on the swing-up also
+//!   against its optimal action value by value iteration, `truth.rs`, and that value's
+//!   own greedy return on the grid: the best any controller of this resolution can do).
 //!
 //! One line per (scheme, bits, set), then the mean and 95% CI per (scheme, bits). The
 //! test episodes' seeds (`1_000_000 + set`) are never training's.
@@ -28,12 +30,13 @@
 #[path = "../swing_up/plant.rs"]
 #[allow(dead_code)] // the mirror images are the swing_up example's
 mod plant;
+mod truth;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 use bas_runtime::{Controller, Policy};
-use bas_trainer::diagnose::greedy_path;
+use bas_trainer::diagnose::{greedy_path, greedy_path_against, PathReport};
 use bas_trainer::experiment::car::collect_exactly;
 use bas_trainer::experiment::evaluate_full;
 use bas_trainer::presets::ControllerChoice;
@@ -199,6 +202,17 @@ fn main() -> Result<(), Error> {
     println!(
         "{problem_name}: {transitions} transitions, {trees} trees, n_min {n_min}, horizon {horizon}"
     );
+    // The swing-up's reference, solved once, when diagnosing.
+    let reference = (diagnose && !car).then(|| {
+        let t0 = Instant::now();
+        let t = truth::Truth::solve();
+        println!(
+            "reference: value iteration, {} sweeps, {:.1} s",
+            t.sweeps,
+            t0.elapsed().as_secs_f64()
+        );
+        t
+    });
     println!("scheme bits set score reached iterations train_s");
     let mut results: BTreeMap<(Scheme, u8), Vec<f64>> = BTreeMap::new();
     for set in 1..=sets {
@@ -246,7 +260,7 @@ fn main() -> Result<(), Error> {
                     scheme.name()
                 );
                 if diagnose && set == 1 {
-                    print_path(&trained.blob, &samples)?;
+                    print_path(&trained.blob, &samples, reference.as_ref())?;
                 }
                 results
                     .entry((scheme, b))
@@ -292,8 +306,13 @@ fn main() -> Result<(), Error> {
     Ok(())
 }
 
-/// The greedy path's levels over the training states (at most 2,000 of them).
-fn print_path(blob: &[u8], samples: &Samples) -> Result<(), Error> {
+/// The greedy path's levels over the training states (at most 2,000 of them), against
+/// the reference when there is one.
+fn print_path(
+    blob: &[u8],
+    samples: &Samples,
+    reference: Option<&truth::Truth>,
+) -> Result<(), Error> {
     let policy = Policy::new_checked(blob)?;
     let states: Vec<Vec<f32>> = samples
         .rows
@@ -301,18 +320,64 @@ fn print_path(blob: &[u8], samples: &Samples) -> Result<(), Error> {
         .step_by((samples.rows.len() / 2000).max(1))
         .map(|r| r.state.iter().map(|&x| x as f32).collect())
         .collect();
-    let report = greedy_path(&policy, &states)?;
-    println!("  level value gap noise within_noise");
+    let report: PathReport = match reference {
+        Some(t) => {
+            // The example's state is (cos theta, sin theta, theta_dot).
+            let q = |s: &[f32], a: &[f32]| {
+                let theta = f64::from(s[1]).atan2(f64::from(s[0]));
+                t.q(theta, f64::from(s[2]), f64::from(a[0]))
+            };
+            greedy_path_against(&policy, &states, &q)?
+        }
+        None => greedy_path(&policy, &states)?,
+    };
+    println!("  level value gap noise within_noise agrees regret value_error");
     for l in &report.levels {
+        let r = l.reference.unwrap_or_default();
         println!(
-            "  {} {:.3} {:.3} {:.3} {:.2}",
+            "  {} {:.3} {:.3} {:.3} {:.2} {:.2} {:.3} {:.3}",
             l.level,
             l.value,
             l.gap,
             l.noise.unwrap_or(f64::NAN),
-            l.within_noise.unwrap_or(f64::NAN)
+            l.within_noise.unwrap_or(f64::NAN),
+            r.agrees,
+            r.regret,
+            r.value_error
         );
     }
     println!("  action spread (0.29 uniform): {:?}", report.action_spread);
+    if let Some(t) = reference {
+        let grid: Vec<f64> = {
+            let space = policy.actions()[0];
+            (0..space.levels())
+                .map(|k| f64::from(space.grid_value(k)))
+                .collect()
+        };
+        println!(
+            "  the reference's greedy policy on this grid: mean return {:.1} over 100 starts",
+            reference_return(t, &grid)
+        );
+    }
     Ok(())
+}
+
+/// Mean return of the reference's greedy policy on `grid` over 100 episodes from the
+/// test distribution (its own seeded starts; the plant is deterministic).
+fn reference_return(t: &truth::Truth, grid: &[f64]) -> f64 {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(TEST_SEED_OFFSET);
+    let mut total = 0.0;
+    for _ in 0..100 {
+        let mut s = [0.0; 3];
+        plant::SwingUpTrig.test_start(&mut rng, &mut s);
+        let (mut theta, mut speed) = (s[1].atan2(s[0]), s[2]);
+        for _ in 0..plant::HORIZON {
+            let u = t.best(theta, speed, grid);
+            let (th, sp, r) = plant::physics(theta, speed, u);
+            total += r;
+            (theta, speed) = (plant::wrap_angle(th), sp);
+        }
+    }
+    total / 100.0
 }
