@@ -845,7 +845,7 @@ pub fn tree_blob_bytes(
 /// The most leaves per tree with which `n_trees` trees per block fit in `budget` bytes,
 /// or `None` when trees of `most` leaves (as many as a block has samples) fit; an
 /// error, saying by how much, when not even two leaves a tree fit.
-fn leaf_cap(
+pub(crate) fn leaf_cap(
     template: &PolicySpec,
     n_trees: usize,
     encoding: TreeEncoding,

@@ -17,6 +17,7 @@ mod chain;
 pub mod dataset;
 pub mod demo;
 pub mod diagnose;
+pub mod distill;
 pub mod error;
 pub mod expand;
 #[cfg(feature = "experiments")]

@@ -236,6 +236,15 @@ pub fn train(samples: &Samples, cfg: &TrainConfig, progress: &dyn Progress) -> R
         weights,
         ..t.spec.clone()
     };
+    let tree_params = || {
+        problem.tree_params().ok_or_else(|| {
+            TrainError::Setting(SettingError::new(
+                "architecture.kind",
+                "not trees",
+                "trees for fqi-trees",
+            ))
+        })
+    };
     let spec = match &problem.learner {
         Learner::Lspi(c) => {
             let data = linear_data()?;
@@ -251,6 +260,24 @@ pub fn train(samples: &Samples, cfg: &TrainConfig, progress: &dyn Progress) -> R
             report.fqi = Some(r);
             with_weights(w)
         }
+        Learner::FqiTrees(c) if c.distill => {
+            report.learning_samples = samples.rows.len();
+            let params = tree_params()?;
+            let levels = problem.controller == ControllerChoice::BasLevels;
+            let (spec, r) = crate::distill::fqi_trees_distilled(
+                samples,
+                &t,
+                levels,
+                c,
+                &params,
+                &problem.deploy,
+                gamma,
+                cfg.seed,
+                progress,
+            )?;
+            report.fqi = Some(r);
+            spec
+        }
         Learner::FqiTrees(c) => {
             // Problem::check has refused trees for other controllers.
             let data = match problem.controller {
@@ -263,13 +290,7 @@ pub fn train(samples: &Samples, cfg: &TrainConfig, progress: &dyn Progress) -> R
                 _ => TreeData::from_binary(&expand(samples, &spaces, gamma), &t),
             };
             report.learning_samples = data.block.len();
-            let params = problem.tree_params().ok_or_else(|| {
-                TrainError::Setting(SettingError::new(
-                    "architecture.kind",
-                    "not trees",
-                    "trees for fqi-trees",
-                ))
-            })?;
+            let params = tree_params()?;
             let (spec, r) =
                 fqi::fqi_trees(&data, &t, c, &params, &problem.deploy, cfg.seed, progress)?;
             report.fqi = Some(r);

@@ -14,7 +14,11 @@
 //!   with the double estimator), `levels-forward` (a block pair per level, every level
 //!   from the last iteration), `levels` (per level, swept backward), `levels-double`,
 //!   `levels-siblings` (swept backward, each level fitted as the choices' mean plus each
-//!   one's deviation, from targets for every choice).
+//!   one's deviation, from targets for every choice), `distill` and `distill-levels`
+//!   (`learner.distill`: FQI on one forest over state and torque, the blocks, one pair or
+//!   one per level, fitted to it; `horizon` iterations), `grid-q` (no search: one forest over
+//!   state and torque, maximised over the grid, `grid_q.rs`; swing-up only, tested on
+//!   100 episodes of its own seeded starts).
 //! - BITS, comma-separated (e.g. `1,2,3,4,6,8`); SETS: training sets `1..=SETS`, each
 //!   its own samples and training seed.
 //! - keys: `transitions` (swing-up 30000, car 10000), `trees` (10), `n_min` (swing-up 10,
@@ -27,6 +31,7 @@
 //! One line per (scheme, bits, set), then the mean and 95% CI per (scheme, bits). The
 //! test episodes' seeds (`1_000_000 + set`) are never training's.
 
+mod grid_q;
 #[path = "../swing_up/plant.rs"]
 #[allow(dead_code)] // the mirror images are the swing_up example's
 mod plant;
@@ -84,6 +89,9 @@ enum Scheme {
     Levels,
     LevelsDouble,
     LevelsSiblings,
+    Distill,
+    DistillLevels,
+    GridQ,
 }
 
 impl Scheme {
@@ -95,6 +103,9 @@ impl Scheme {
             "levels" => Scheme::Levels,
             "levels-double" => Scheme::LevelsDouble,
             "levels-siblings" => Scheme::LevelsSiblings,
+            "distill" => Scheme::Distill,
+            "distill-levels" => Scheme::DistillLevels,
+            "grid-q" => Scheme::GridQ,
             _ => return Err(format!("unknown scheme {s:?}").into()),
         })
     }
@@ -107,12 +118,16 @@ impl Scheme {
             Scheme::Levels => "levels",
             Scheme::LevelsDouble => "levels-double",
             Scheme::LevelsSiblings => "levels-siblings",
+            Scheme::Distill => "distill",
+            Scheme::DistillLevels => "distill-levels",
+            Scheme::GridQ => "grid-q",
         }
     }
 
     /// The scheme's controller, learner settings and iterations for `bits`.
     fn apply(self, problem: &mut Problem, bits: u8, horizon: usize) {
-        let levels = !matches!(self, Scheme::Plain | Scheme::Double);
+        let levels = !matches!(self, Scheme::Plain | Scheme::Double | Scheme::Distill);
+        let distill = matches!(self, Scheme::Distill | Scheme::DistillLevels);
         problem.controller = if levels {
             ControllerChoice::BasLevels
         } else {
@@ -123,13 +138,14 @@ impl Scheme {
             Scheme::Levels | Scheme::LevelsDouble | Scheme::LevelsSiblings
         );
         if let Learner::FqiTrees(c) = &mut problem.learner {
-            c.iterations = if swept {
+            c.iterations = if swept || distill {
                 horizon
             } else {
                 horizon * usize::from(bits)
             };
             c.tolerance = 0.0;
-            c.backward = levels.then_some(swept);
+            c.backward = (levels && !distill).then_some(swept);
+            c.distill = distill;
             c.double = matches!(self, Scheme::Double | Scheme::LevelsDouble);
             c.siblings = self == Scheme::LevelsSiblings;
         }
@@ -233,6 +249,25 @@ fn main() -> Result<(), Error> {
                 )
             };
             for &scheme in &schemes {
+                if scheme == Scheme::GridQ {
+                    if car {
+                        return Err("grid-q is for the swing-up only".into());
+                    }
+                    let params = cfg0.problem.tree_params().ok_or("not trees")?;
+                    let template = cfg0.template()?;
+                    let space = template.policy().actions()[0];
+                    let grid: Vec<f64> = (0..space.levels())
+                        .map(|k| f64::from(space.grid_value(k)))
+                        .collect();
+                    let t0 = Instant::now();
+                    let forest =
+                        grid_q::fqi(&samples, &grid, &params, horizon, plant::DISCOUNT, set)?;
+                    let secs = t0.elapsed().as_secs_f64();
+                    let score = grid_q::mean_return(&forest, &grid, 100, TEST_SEED_OFFSET + set);
+                    println!("grid-q {b} {set} {score:.1} true {horizon} {secs:.1}");
+                    results.entry((scheme, b)).or_default().push(score);
+                    continue;
+                }
                 let mut cfg = cfg0.clone();
                 scheme.apply(&mut cfg.problem, b, horizon);
                 let t0 = Instant::now();

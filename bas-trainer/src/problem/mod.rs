@@ -300,6 +300,12 @@ pub struct FqiTreesConfig {
     /// trees per block).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub siblings: bool,
+    /// With `bas` or `bas-levels`: learn one forest over the state and the action, each
+    /// target taking the best action on the search's grid, then fit the search's blocks
+    /// to that forest's values, every choice valued by the best grid action it can still
+    /// reach (`bas_trainer::distill`; default `false`; at most 4,096 grid actions).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub distill: bool,
 }
 
 impl Default for FqiTreesConfig {
@@ -311,6 +317,7 @@ impl Default for FqiTreesConfig {
             backward: None,
             double: false,
             siblings: false,
+            distill: false,
         }
     }
 }
@@ -728,6 +735,35 @@ impl Problem {
                         self.controller
                     ),
                 ));
+            }
+            if c.distill {
+                if !matches!(
+                    self.controller,
+                    ControllerChoice::Bas | ControllerChoice::BasLevels
+                ) {
+                    return Err(SettingError::new(
+                        "learner.distill",
+                        true,
+                        format!(
+                            "false unless controller = \"bas\" or \"bas-levels\" (this is {})",
+                            self.controller
+                        ),
+                    ));
+                }
+                if let Some((key, set)) = [
+                    ("learner.backward", c.backward.is_some()),
+                    ("learner.double", c.double),
+                    ("learner.siblings", c.siblings),
+                ]
+                .into_iter()
+                .find(|(_, set)| *set)
+                {
+                    return Err(SettingError::new(
+                        key,
+                        set,
+                        "unset with learner.distill (the blocks are fitted once, to the distilled forest)",
+                    ));
+                }
             }
             let swept = self.controller == ControllerChoice::BasLevels && c.backward != Some(false);
             if c.siblings && !swept {

@@ -1,0 +1,323 @@
+//! Distilled BAS (`learner.distill`): FQI learns one Extra-Trees forest `F(s, a)` over the
+//! state and the action, each target bootstrapping from the best action on the search's
+//! grid (Ernst et al. 2005's FQI with the action as an input, maximised exhaustively);
+//! then the search's blocks are fitted to `F`: at every search point, each choice is
+//! valued by the best `F` over the grid actions it can still reach.
+//!
+//! Why: fitted level by level, BAS estimates the gap between "increase" and "decrease"
+//! from values that are mostly the state's, through one regression per level, and at
+//! fine resolutions the gaps drown in the trees' noise (EXPERIMENTS.md, fine
+//! resolutions). Here the Bellman iterations happen once, on `F`, a whole environment
+//! step each, and the blocks learn noise-free targets: what is deployed is still BAS
+//! (`bits` queries of `2^n` blocks), answering as `F`'s best grid action would.
+
+use bas_runtime::{Policy, PolicySpec, Search, MAX_ACTION_VARS, MAX_INPUTS};
+use rayon::prelude::*;
+
+use crate::dataset::{input, Template};
+use crate::error::{Result, TrainError};
+use crate::fqi::{export_compact_trees, export_trees, leaf_cap, FqiReport};
+use crate::problem::{Deploy, FqiTreesConfig, TreeEncoding};
+use crate::samples::Samples;
+use crate::trees::{self, Coding, ExtraTreesParams, Forest};
+
+/// Most grid actions distillation enumerates: every target maximises over all of them.
+pub const MAX_GRID: usize = 4096;
+
+/// The search's grid in depth-first order of its choices (so that every search node's
+/// actions are one contiguous run), and for each step the allowed choices and the
+/// number of grid actions below a node of that depth.
+struct Grid {
+    actions: Vec<[f32; MAX_ACTION_VARS]>,
+    allowed: Vec<Vec<usize>>,
+    below: Vec<usize>,
+}
+
+impl Grid {
+    fn of(t: &Template) -> Result<Self> {
+        let p = t.policy();
+        let spaces = p.actions();
+        let mut search = Search::new(spaces);
+        let (mut allowed, mut below) = (Vec::new(), Vec::new());
+        // Every node of one depth allows the same choices: walk one path to read them.
+        while !search.done() {
+            let mask = search.allowed_mask();
+            let choices: Vec<usize> = (0..search.choices())
+                .filter(|&c| mask & (1 << c) != 0)
+                .collect();
+            search.apply(choices[0]);
+            allowed.push(choices);
+        }
+        let mut size = 1usize;
+        below.push(1);
+        for choices in allowed.iter().rev() {
+            size = size.saturating_mul(choices.len());
+            below.push(size);
+        }
+        below.reverse();
+        if size > MAX_GRID {
+            return Err(TrainError::Config(format!(
+                "learner.distill enumerates the whole grid, at most {MAX_GRID} actions; this one has {size}"
+            )));
+        }
+        let mut actions = Vec::with_capacity(size);
+        fn leaves(s: &Search, allowed: &[Vec<usize>], out: &mut Vec<[f32; MAX_ACTION_VARS]>) {
+            if s.done() {
+                let mut a = [0f32; MAX_ACTION_VARS];
+                s.values(&mut a);
+                out.push(a);
+                return;
+            }
+            for &c in &allowed[usize::from(s.step())] {
+                let mut child = s.clone();
+                child.apply(c);
+                leaves(&child, allowed, out);
+            }
+        }
+        leaves(&Search::new(spaces), &allowed, &mut actions);
+        Ok(Grid {
+            actions,
+            allowed,
+            below,
+        })
+    }
+}
+
+/// `F`'s inputs: the policy's normalised state then action, as the blocks see them.
+struct Inputs {
+    k: usize,
+    sd: usize,
+    /// Each grid action's normalised action inputs (`k - sd` each).
+    grid: Vec<f32>,
+}
+
+impl Inputs {
+    fn row(p: &Policy<'_>, state: &[f64], action: &[f64]) -> [f32; MAX_INPUTS] {
+        let s: Vec<f32> = state.iter().map(|&x| x as f32).collect();
+        let a: Vec<f32> = action.iter().map(|&x| x as f32).collect();
+        input(p, &s, &a)
+    }
+
+    /// `F` at every grid action from the state part of `z`.
+    fn all(&self, f: &Forest, z: &[f32; MAX_INPUTS], out: &mut [f32]) {
+        let mut x = *z;
+        let n = self.k - self.sd;
+        for (o, a) in out.iter_mut().zip(self.grid.chunks_exact(n)) {
+            x[self.sd..self.k].copy_from_slice(a);
+            *o = f.predict(&x[..self.k]);
+        }
+    }
+}
+
+/// Learns `F` by FQI on `samples` and fits the template's BAS blocks (`bas`: one block
+/// per choice over every level; `bas-levels`: one per level and choice) to it; returns
+/// the spec stored as `deploy` says.
+#[allow(clippy::too_many_arguments)]
+pub fn fqi_trees_distilled(
+    samples: &Samples,
+    t: &Template,
+    levels: bool,
+    cfg: &FqiTreesConfig,
+    params: &ExtraTreesParams,
+    deploy: &Deploy,
+    gamma: f64,
+    seed: u64,
+    progress: &dyn crate::progress::Progress,
+) -> Result<(PolicySpec, FqiReport)> {
+    let n = samples.rows.len();
+    if n == 0 {
+        return Err(TrainError::Samples("none to learn from".into()));
+    }
+    let grid = Grid::of(t)?;
+    let p = t.policy();
+    let (k, sd) = (p.inputs(), p.state_dim());
+    let nv = k - sd;
+    let zero_state = vec![0f32; sd];
+    let inputs = Inputs {
+        k,
+        sd,
+        grid: grid
+            .actions
+            .iter()
+            .flat_map(|a| input(&p, &zero_state, &a[..nv])[sd..k].to_vec())
+            .collect(),
+    };
+    let z: Vec<[f32; MAX_INPUTS]> = samples
+        .rows
+        .iter()
+        .map(|r| Inputs::row(&p, &r.state, &r.action))
+        .collect();
+    let z_next: Vec<[f32; MAX_INPUTS]> = samples
+        .rows
+        .iter()
+        .map(|r| Inputs::row(&p, &r.next, &r.action))
+        .collect();
+    let x: Vec<f32> = z.iter().flat_map(|r| r[..k].iter().copied()).collect();
+    let discount = samples.discounts(gamma);
+    let reward = samples.rewards();
+    let mut report = FqiReport::default();
+    progress.start(cfg.iterations as u64 + 1);
+
+    // FQI on F, from Q_1 = r.
+    let mut y = reward.clone();
+    let mut f = trees::fit(&x, k, &y, params, seed)?;
+    report.iterations = 1;
+    progress.advance();
+    for it in 2..=cfg.iterations {
+        let next: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map_init(
+                || vec![0f32; grid.actions.len()],
+                |q, i| {
+                    if discount[i] == 0.0 {
+                        return reward[i];
+                    }
+                    inputs.all(&f, &z_next[i], q);
+                    let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    reward[i] + discount[i] * f64::from(best)
+                },
+            )
+            .collect();
+        let scale = 1.0 + next.iter().fold(0f64, |m, v| m.max(v.abs()));
+        let moved = next
+            .iter()
+            .zip(&y)
+            .fold(0f64, |m, (a, b)| m.max((a - b).abs()));
+        y = next;
+        f = trees::fit(&x, k, &y, params, seed ^ ((it as u64) << 32))?;
+        report.iterations = it;
+        progress.advance();
+        if moved <= cfg.tolerance * scale {
+            report.converged = true;
+            break;
+        }
+    }
+
+    // The blocks' rows: at each depth of two paths from every sample state (towards the
+    // sample's own action, which spreads the rows over the grid as the samples do, and
+    // towards F's best, where the policy will go), a target for every allowed choice.
+    let group = 1usize << nv;
+    let steps = grid.allowed.len();
+    let blocks = if levels { steps * group } else { group };
+    let per_state: Vec<Vec<(usize, [f32; MAX_INPUTS], f64)>> = (0..n)
+        .into_par_iter()
+        .map_init(
+            || vec![0f32; grid.actions.len()],
+            |q, i| {
+                inputs.all(&f, &z[i], q);
+                let taken = nearest(&inputs, &z[i][sd..k]);
+                let best = (0..q.len()).fold(0, |b, j| if q[j] > q[b] { j } else { b });
+                let mut out = Vec::new();
+                let mut from = usize::MAX;
+                for (pi, &leaf) in [taken, best].iter().enumerate() {
+                    let spaces = p.actions();
+                    let mut search = Search::new(spaces);
+                    let mut lo = 0usize;
+                    for depth in 0..steps {
+                        let below = grid.below[depth + 1];
+                        let j = (leaf - lo) / below;
+                        // Until the second path leaves the first, its nodes are the first's.
+                        if pi == 1 && depth <= from {
+                            lo += j * below;
+                            search.apply(grid.allowed[depth][j]);
+                            continue;
+                        }
+                        let mut a = [0f32; MAX_ACTION_VARS];
+                        search.values(&mut a);
+                        let mut row = z[i];
+                        row[sd..k].copy_from_slice(&input(&p, &zero_state, &a[..nv])[sd..k]);
+                        for (jj, &c) in grid.allowed[depth].iter().enumerate() {
+                            let start = lo + jj * below;
+                            let v = q[start..start + below]
+                                .iter()
+                                .copied()
+                                .fold(f32::NEG_INFINITY, f32::max);
+                            let block = if levels { depth * group + c } else { c };
+                            out.push((block, row, f64::from(v)));
+                        }
+                        lo += j * below;
+                        search.apply(grid.allowed[depth][j]);
+                    }
+                    if pi == 0 {
+                        from = diverge(taken, best, &grid.below);
+                    }
+                }
+                out
+            },
+        )
+        .collect();
+    let mut xs: Vec<Vec<f32>> = vec![Vec::new(); blocks];
+    let mut ys: Vec<Vec<f64>> = vec![Vec::new(); blocks];
+    for (b, row, v) in per_state.into_iter().flatten() {
+        xs[b].extend_from_slice(&row[..k]);
+        ys[b].push(v);
+    }
+
+    let encoding = deploy.tree_encoding();
+    let mut params = *params;
+    if let Some(budget) = deploy.max_blob_bytes {
+        let most = ys.iter().map(Vec::len).max().unwrap_or(1).max(2);
+        if let Some(cap) = leaf_cap(&t.spec, params.n_trees, encoding, budget, most)? {
+            params.max_leaves = Some(params.max_leaves.map_or(cap, |m| m.min(cap)));
+        }
+    }
+    let coding = (encoding != TreeEncoding::Wide).then(|| {
+        let all: Vec<f32> = xs.iter().flatten().copied().collect();
+        let (lo, hi) = ys
+            .iter()
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        Coding {
+            grid: Coding::grid_of(&all, k),
+            leaves: if encoding == TreeEncoding::CompactF32Leaves {
+                bas_runtime::basis::LeafCode::F32
+            } else {
+                Coding::leaf_code_of(lo, hi)
+            },
+        }
+    });
+    let forests: Vec<Option<Forest>> = (0..blocks)
+        .map(|b| {
+            if ys[b].is_empty() {
+                return Ok(None);
+            }
+            let seed_b = seed ^ 0xd157_1000 ^ (b as u64);
+            trees::fit_coded(&xs[b], k, &ys[b], &params, coding.as_ref(), seed_b).map(Some)
+        })
+        .collect::<std::result::Result<_, _>>()?;
+    progress.advance();
+    let per_block = params.n_trees.max(1);
+    let spec = match &coding {
+        Some(c) => export_compact_trees(&t.spec, &forests, per_block, c)?,
+        None => export_trees(&t.spec, &forests, per_block)?,
+    };
+    Ok((spec, report))
+}
+
+/// The grid action nearest the normalised action `a` (sum of squares).
+fn nearest(inputs: &Inputs, a: &[f32]) -> usize {
+    let n = inputs.k - inputs.sd;
+    let d = |g: &[f32]| g.iter().zip(a).map(|(x, y)| (x - y) * (x - y)).sum::<f32>();
+    inputs
+        .grid
+        .chunks_exact(n)
+        .enumerate()
+        .fold((0, f32::INFINITY), |(b, bd), (j, g)| {
+            let dj = d(g);
+            if dj < bd {
+                (j, dj)
+            } else {
+                (b, bd)
+            }
+        })
+        .0
+}
+
+/// The first depth at which the paths to grid actions `a` and `b` part.
+fn diverge(a: usize, b: usize, below: &[usize]) -> usize {
+    (0..below.len() - 1)
+        .find(|&d| a / below[d + 1] != b / below[d + 1])
+        .unwrap_or(below.len() - 1)
+}
