@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::dataset::{input, Template};
 use crate::error::{Result, TrainError};
-use crate::fqi::{export_compact_trees, export_trees, leaf_cap, FqiReport};
+use crate::fqi::{export_compact_trees, export_trees, join, leaf_cap, FqiReport};
 use crate::problem::{Deploy, FqiTreesConfig, TreeEncoding};
 use crate::samples::Samples;
 use crate::trees::{self, Coding, ExtraTreesParams, Forest};
@@ -198,8 +198,9 @@ pub fn fqi_trees_distilled(
     // towards F's best, where the policy will go), a target for every allowed choice.
     let group = 1usize << nv;
     let steps = grid.allowed.len();
-    let blocks = if levels { steps * group } else { group };
-    let per_state: Vec<Vec<(usize, [f32; MAX_INPUTS], f64)>> = (0..n)
+    let groups = if levels { steps } else { 1 };
+    type Row = (usize, [f32; MAX_INPUTS], Vec<(usize, f64)>);
+    let per_state: Vec<Vec<Row>> = (0..n)
         .into_par_iter()
         .map_init(
             || vec![0f32; grid.actions.len()],
@@ -217,23 +218,21 @@ pub fn fqi_trees_distilled(
                         let below = grid.below[depth + 1];
                         let j = (leaf - lo) / below;
                         // Until the second path leaves the first, its nodes are the first's.
-                        if pi == 1 && depth <= from {
-                            lo += j * below;
-                            search.apply(grid.allowed[depth][j]);
-                            continue;
-                        }
-                        let mut a = [0f32; MAX_ACTION_VARS];
-                        search.values(&mut a);
-                        let mut row = z[i];
-                        row[sd..k].copy_from_slice(&input(&p, &zero_state, &a[..nv])[sd..k]);
-                        for (jj, &c) in grid.allowed[depth].iter().enumerate() {
-                            let start = lo + jj * below;
-                            let v = q[start..start + below]
+                        if pi == 0 || depth > from {
+                            let mut a = [0f32; MAX_ACTION_VARS];
+                            search.values(&mut a);
+                            let mut row = z[i];
+                            row[sd..k].copy_from_slice(&input(&p, &zero_state, &a[..nv])[sd..k]);
+                            let values = grid.allowed[depth]
                                 .iter()
-                                .copied()
-                                .fold(f32::NEG_INFINITY, f32::max);
-                            let block = if levels { depth * group + c } else { c };
-                            out.push((block, row, f64::from(v)));
+                                .enumerate()
+                                .map(|(jj, &c)| {
+                                    let run = &q[lo + jj * below..lo + (jj + 1) * below];
+                                    let v = run.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                                    (c, f64::from(v))
+                                })
+                                .collect();
+                            out.push((if levels { depth } else { 0 }, row, values));
                         }
                         lo += j * below;
                         search.apply(grid.allowed[depth][j]);
@@ -246,29 +245,40 @@ pub fn fqi_trees_distilled(
             },
         )
         .collect();
-    let mut xs: Vec<Vec<f32>> = vec![Vec::new(); blocks];
-    let mut ys: Vec<Vec<f64>> = vec![Vec::new(); blocks];
-    for (b, row, v) in per_state.into_iter().flatten() {
-        xs[b].extend_from_slice(&row[..k]);
-        ys[b].push(v);
+    // Per group of blocks (a level, or all of them): the rows, and each choice's rows
+    // and their targets' deviations from the row's mean over its choices.
+    let mut xs: Vec<Vec<f32>> = vec![Vec::new(); groups];
+    let mut means: Vec<Vec<f64>> = vec![Vec::new(); groups];
+    let mut devs: Vec<Vec<(Vec<f32>, Vec<f64>)>> =
+        vec![vec![(Vec::new(), Vec::new()); group]; groups];
+    for (g, row, values) in per_state.into_iter().flatten() {
+        let mean = values.iter().map(|v| v.1).sum::<f64>() / values.len().max(1) as f64;
+        xs[g].extend_from_slice(&row[..k]);
+        means[g].push(2.0 * mean);
+        for (c, v) in values {
+            devs[g][c].0.extend_from_slice(&row[..k]);
+            devs[g][c].1.push(2.0 * (v - mean));
+        }
     }
 
     let encoding = deploy.tree_encoding();
     let mut params = *params;
+    let per_block = 2 * params.n_trees.max(1);
     if let Some(budget) = deploy.max_blob_bytes {
-        let most = ys.iter().map(Vec::len).max().unwrap_or(1).max(2);
-        if let Some(cap) = leaf_cap(&t.spec, params.n_trees, encoding, budget, most)? {
+        let most = means.iter().map(Vec::len).max().unwrap_or(1).max(2);
+        if let Some(cap) = leaf_cap(&t.spec, per_block, encoding, budget, most)? {
             params.max_leaves = Some(params.max_leaves.map_or(cap, |m| m.min(cap)));
         }
     }
     let coding = (encoding != TreeEncoding::Wide).then(|| {
         let all: Vec<f32> = xs.iter().flatten().copied().collect();
-        let (lo, hi) = ys
+        let targets = means
             .iter()
             .flatten()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
+            .chain(devs.iter().flatten().flat_map(|d| d.1.iter()));
+        let (lo, hi) = targets.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
         Coding {
             grid: Coding::grid_of(&all, k),
             leaves: if encoding == TreeEncoding::CompactF32Leaves {
@@ -278,17 +288,28 @@ pub fn fqi_trees_distilled(
             },
         }
     });
-    let forests: Vec<Option<Forest>> = (0..blocks)
-        .map(|b| {
-            if ys[b].is_empty() {
-                return Ok(None);
+    // Each block is a forest of its group's mean and one of its choice's deviation, both
+    // fitted on twice their targets (the runtime averages over all of the block's trees):
+    // the gap between choices, small against the state's part of the value, then comes
+    // from one forest fitted to it rather than from the difference of two.
+    let mut forests: Vec<Option<Forest>> = vec![None; groups * group];
+    for g in 0..groups {
+        if means[g].is_empty() {
+            continue;
+        }
+        let seed_g = seed ^ 0xd157_1000 ^ ((g as u64) << 8);
+        let mean = trees::fit_coded(&xs[g], k, &means[g], &params, coding.as_ref(), seed_g)?;
+        for (c, (x, y)) in devs[g].iter().enumerate() {
+            if y.is_empty() {
+                continue;
             }
-            let seed_b = seed ^ 0xd157_1000 ^ (b as u64);
-            trees::fit_coded(&xs[b], k, &ys[b], &params, coding.as_ref(), seed_b).map(Some)
-        })
-        .collect::<std::result::Result<_, _>>()?;
+            // The same seed for every choice: with two choices the deviations are each
+            // other's negatives, and so are their trees.
+            let dev = trees::fit_coded(x, k, y, &params, coding.as_ref(), seed_g ^ 0x5eed)?;
+            forests[g * group + c] = Some(join(&mean, &dev));
+        }
+    }
     progress.advance();
-    let per_block = params.n_trees.max(1);
     let spec = match &coding {
         Some(c) => export_compact_trees(&t.spec, &forests, per_block, c)?,
         None => export_trees(&t.spec, &forests, per_block)?,

@@ -260,7 +260,7 @@ fn children_inputs(binary: &[BinarySample], p: &Policy<'_>) -> (usize, Vec<f32>)
 }
 
 /// The trees of `a` then those of `b`, as one forest.
-fn join(a: &Forest, b: &Forest) -> Forest {
+pub(crate) fn join(a: &Forest, b: &Forest) -> Forest {
     let base = a.nodes.len() as u32;
     let mut f = a.clone();
     f.roots.extend(b.roots.iter().map(|r| r + base));
