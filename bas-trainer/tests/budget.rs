@@ -239,6 +239,26 @@ fn the_budget_is_honoured_and_the_trees_use_it() {
 }
 
 #[test]
+fn distilled_blocks_keep_the_budget() {
+    let (mut cfg, samples) = car(2, 4, 4);
+    if let bas_trainer::Learner::FqiTrees(c) = &mut cfg.problem.learner {
+        c.distill = true;
+    }
+    cfg.problem.deploy.max_blob_bytes = Some(6000);
+    let bounded = train(&samples, &cfg, &Silent).unwrap();
+    assert!(bounded.blob.len() <= 6000, "{}", bounded.blob.len());
+    assert!(bounded.blob.len() > 6000 * 9 / 10, "{}", bounded.blob.len());
+    // Each block: a mean forest and a deviation forest of 2 trees each.
+    match &bounded.spec.basis {
+        BasisSpec::CompactTrees {
+            trees_per_block, ..
+        } => assert_eq!(*trees_per_block, 4),
+        other => panic!("{other:?}"),
+    }
+    bounded.policy().unwrap();
+}
+
+#[test]
 fn a_budget_too_small_is_refused_with_both_numbers() {
     let (mut cfg, samples) = car(50, 6, 2);
     cfg.problem.deploy.max_blob_bytes = Some(1000);
