@@ -309,12 +309,42 @@ pub fn fqi_trees_distilled(
             forests[g * group + c] = Some(join(&mean, &dev));
         }
     }
-    progress.advance();
     let spec = match &coding {
         Some(c) => export_compact_trees(&t.spec, &forests, per_block, c)?,
         None => export_trees(&t.spec, &forests, per_block)?,
     };
+    report.distilled_agreement = agreement(&spec, samples, &f, &inputs)?;
+    progress.advance();
     Ok((spec, report))
+}
+
+/// Per search level, how often the deployed policy's choice agrees with `f`'s best over
+/// the grid (`diagnose::greedy_path_against` with `f` as the reference).
+fn agreement(
+    spec: &PolicySpec,
+    samples: &Samples,
+    f: &Forest,
+    inputs: &Inputs,
+) -> Result<Vec<f64>> {
+    let image = bas_runtime::trainer_support::PolicyImage::new_checked(spec.clone())?;
+    let policy = image.policy()?;
+    let states: Vec<Vec<f32>> = samples
+        .rows
+        .iter()
+        .step_by((samples.rows.len() / 2000).max(1))
+        .map(|r| r.state.iter().map(|&x| x as f32).collect())
+        .collect();
+    let q = |s: &[f32], a: &[f32]| {
+        let z = input(&policy, s, a);
+        f64::from(f.predict(&z[..inputs.k]))
+    };
+    let path = crate::diagnose::greedy_path_against(&policy, &states, &q)
+        .map_err(|e| TrainError::Config(format!("distillation's check: {e}")))?;
+    Ok(path
+        .levels
+        .iter()
+        .map(|l| l.reference.map_or(0.0, |r| r.agrees))
+        .collect())
 }
 
 /// The grid action nearest the normalised action `a` (sum of squares).

@@ -56,6 +56,11 @@ pub struct FqiReport {
     pub converged: bool,
     /// Warnings.
     pub warnings: Vec<String>,
+    /// With `learner.distill`, per search level: the share of (at most 2,000) sample
+    /// states at which the deployed search's choice can still reach the distilled
+    /// forest's best grid action, which says how faithful the blocks are to it.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub distilled_agreement: Vec<f64>,
 }
 
 /// FQI with least-squares regression; returns the weights.

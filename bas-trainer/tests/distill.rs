@@ -95,6 +95,9 @@ fn fqi(p: &mut Problem) -> &mut bas_trainer::problem::FqiTreesConfig {
 /// The trained policy's actions at x = 0 and x = 1.
 fn decide(problem: Problem) -> [f32; 2] {
     let trained = train(&samples(), &TrainConfig::new(problem), &Silent).unwrap();
+    // The blocks are fitted exactly here: every level chooses as the forest does.
+    let agreement = &trained.report.fqi.as_ref().unwrap().distilled_agreement;
+    assert_eq!(agreement, &vec![1.0; 3]);
     let mut ctl = Controller::new(Policy::new_checked(&trained.blob).unwrap());
     [0.0f32, 1.0].map(|x| {
         ctl.decide(&[x], UNLIMITED, &mut SimCounter::new())

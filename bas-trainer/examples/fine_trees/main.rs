@@ -274,6 +274,16 @@ fn main() -> Result<(), Error> {
                 let trained = train(&samples, &cfg, &Silent)?;
                 let secs = t0.elapsed().as_secs_f64();
                 let iterations = trained.report.fqi.as_ref().map_or(0, |f| f.iterations);
+                if let Some(f) = trained.report.fqi.as_ref() {
+                    if !f.distilled_agreement.is_empty() {
+                        let a: Vec<String> = f
+                            .distilled_agreement
+                            .iter()
+                            .map(|x| format!("{x:.2}"))
+                            .collect();
+                        println!("  blocks agree with the distilled forest: {}", a.join(" "));
+                    }
+                }
                 let (score, reached) = if car {
                     let r = evaluate_full(&trained, plant, 1, set)?;
                     let e = &r.episodes[0];

@@ -581,15 +581,30 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
                 },
                 l.changed
             ),
-            (_, Some(f)) => format!(
-                "FQI {} iterations ({})",
-                f.iterations,
-                if f.converged {
-                    "converged"
-                } else {
-                    "iteration cap"
-                }
-            ),
+            (_, Some(f)) => {
+                let agree: Vec<String> = f
+                    .distilled_agreement
+                    .iter()
+                    .map(|a| format!("{:.0}%", 100.0 * a))
+                    .collect();
+                format!(
+                    "FQI {} iterations ({}){}",
+                    f.iterations,
+                    if f.converged {
+                        "converged"
+                    } else {
+                        "iteration cap"
+                    },
+                    if agree.is_empty() {
+                        String::new()
+                    } else {
+                        format!(
+                            ", the blocks choose as the distilled forest at each level: {}",
+                            agree.join(" ")
+                        )
+                    }
+                )
+            }
             _ => String::new(),
         };
         eprintln!(
