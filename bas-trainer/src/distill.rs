@@ -158,23 +158,51 @@ pub fn fqi_trees_distilled(
     let mut report = FqiReport::default();
     progress.start(cfg.iterations as u64 + 1);
 
-    // FQI on F, from Q_1 = r.
+    // FQI on F, from Q_1 = r. With `double`, F is two forests of half the trees each:
+    // each picks the best grid action and the other values it (double Q-learning), which
+    // takes out the upward bias of a maximum over many noisy values.
+    let half = ExtraTreesParams {
+        n_trees: (params.n_trees / 2).max(1),
+        ..*params
+    };
+    let fit_f = |y: &[f64], s: u64| -> Result<(Forest, Option<Forest>)> {
+        Ok(if cfg.double {
+            (
+                trees::fit(&x, k, y, &half, s)?,
+                Some(trees::fit(&x, k, y, &half, s ^ 0xdb1e)?),
+            )
+        } else {
+            (trees::fit(&x, k, y, params, s)?, None)
+        })
+    };
     let mut y = reward.clone();
-    let mut f = trees::fit(&x, k, &y, params, seed)?;
+    let (mut f, mut g) = fit_f(&y, seed)?;
     report.iterations = 1;
     progress.advance();
     for it in 2..=cfg.iterations {
         let next: Vec<f64> = (0..n)
             .into_par_iter()
             .map_init(
-                || vec![0f32; grid.actions.len()],
-                |q, i| {
+                || {
+                    (
+                        vec![0f32; grid.actions.len()],
+                        vec![0f32; grid.actions.len()],
+                    )
+                },
+                |(qa, qb), i| {
                     if discount[i] == 0.0 {
                         return reward[i];
                     }
-                    inputs.all(&f, &z_next[i], q);
-                    let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    reward[i] + discount[i] * f64::from(best)
+                    inputs.all(&f, &z_next[i], qa);
+                    let best = match &g {
+                        None => f64::from(qa.iter().copied().fold(f32::NEG_INFINITY, f32::max)),
+                        Some(g) => {
+                            inputs.all(g, &z_next[i], qb);
+                            let (ja, jb) = (argmax(qa), argmax(qb));
+                            0.5 * (f64::from(qb[ja]) + f64::from(qa[jb]))
+                        }
+                    };
+                    reward[i] + discount[i] * best
                 },
             )
             .collect();
@@ -184,7 +212,7 @@ pub fn fqi_trees_distilled(
             .zip(&y)
             .fold(0f64, |m, (a, b)| m.max((a - b).abs()));
         y = next;
-        f = trees::fit(&x, k, &y, params, seed ^ ((it as u64) << 32))?;
+        (f, g) = fit_f(&y, seed ^ ((it as u64) << 32))?;
         report.iterations = it;
         progress.advance();
         if moved <= cfg.tolerance * scale {
@@ -192,6 +220,11 @@ pub fn fqi_trees_distilled(
             break;
         }
     }
+    // The blocks distil the mean of both halves.
+    let f = match g {
+        Some(g) => join(&f, &g),
+        None => f,
+    };
 
     // The blocks' rows: at each depth of two paths from every sample state (towards the
     // sample's own action, which spreads the rows over the grid as the samples do, and
@@ -207,7 +240,7 @@ pub fn fqi_trees_distilled(
             |q, i| {
                 inputs.all(&f, &z[i], q);
                 let taken = nearest(&inputs, &z[i][sd..k]);
-                let best = (0..q.len()).fold(0, |b, j| if q[j] > q[b] { j } else { b });
+                let best = argmax(q);
                 let mut out = Vec::new();
                 let mut from = usize::MAX;
                 for (pi, &leaf) in [taken, best].iter().enumerate() {
@@ -345,6 +378,11 @@ fn agreement(
         .iter()
         .map(|l| l.reference.map_or(0.0, |r| r.agrees))
         .collect())
+}
+
+/// The first index of the largest value.
+fn argmax(q: &[f32]) -> usize {
+    (0..q.len()).fold(0, |b, j| if q[j] > q[b] { j } else { b })
 }
 
 /// The grid action nearest the normalised action `a` (sum of squares).

@@ -123,6 +123,15 @@ fn the_distilled_search_takes_the_forests_best_actions() {
             fqi(p).iterations = 1;
         }));
         assert!(at0 <= 0.0, "{controller}, 1 iteration: {at0}");
+        // The double estimator learns the same best actions.
+        let [at0, at1] = decide(problem(|p| {
+            set(p);
+            fqi(p).double = true;
+        }));
+        assert!(
+            at0 > 0.0 && at1 == near,
+            "{controller}, double: {at0} {at1}"
+        );
     }
 }
 
@@ -143,5 +152,11 @@ fn distill_is_refused_where_it_cannot_apply() {
         })),
         "learner.siblings"
     );
-    assert_eq!(refused(problem(|p| fqi(p).double = true)), "learner.double");
+    assert_eq!(
+        refused(problem(|p| {
+            p.controller = "bas-levels".parse().unwrap();
+            fqi(p).backward = Some(true);
+        })),
+        "learner.backward"
+    );
 }

@@ -16,7 +16,8 @@
 //!   `levels-siblings` (swept backward, each level fitted as the choices' mean plus each
 //!   one's deviation, from targets for every choice), `distill` and `distill-levels`
 //!   (`learner.distill`: FQI on one forest over state and torque, the blocks, one pair or
-//!   one per level, fitted to it; `horizon` iterations), `grid-q` (no search: one forest over
+//!   one per level, fitted to it; `horizon` iterations), `distill-double` (`distill`
+//!   with the double estimator on the forest), `grid-q` (no search: one forest over
 //!   state and torque, maximised over the grid, `grid_q.rs`; swing-up only, tested on
 //!   100 episodes of its own seeded starts).
 //! - BITS, comma-separated (e.g. `1,2,3,4,6,8`); SETS: training sets `1..=SETS`, each
@@ -90,6 +91,7 @@ enum Scheme {
     LevelsDouble,
     LevelsSiblings,
     Distill,
+    DistillDouble,
     DistillLevels,
     GridQ,
 }
@@ -104,6 +106,7 @@ impl Scheme {
             "levels-double" => Scheme::LevelsDouble,
             "levels-siblings" => Scheme::LevelsSiblings,
             "distill" => Scheme::Distill,
+            "distill-double" => Scheme::DistillDouble,
             "distill-levels" => Scheme::DistillLevels,
             "grid-q" => Scheme::GridQ,
             _ => return Err(format!("unknown scheme {s:?}").into()),
@@ -119,6 +122,7 @@ impl Scheme {
             Scheme::LevelsDouble => "levels-double",
             Scheme::LevelsSiblings => "levels-siblings",
             Scheme::Distill => "distill",
+            Scheme::DistillDouble => "distill-double",
             Scheme::DistillLevels => "distill-levels",
             Scheme::GridQ => "grid-q",
         }
@@ -126,8 +130,14 @@ impl Scheme {
 
     /// The scheme's controller, learner settings and iterations for `bits`.
     fn apply(self, problem: &mut Problem, bits: u8, horizon: usize) {
-        let levels = !matches!(self, Scheme::Plain | Scheme::Double | Scheme::Distill);
-        let distill = matches!(self, Scheme::Distill | Scheme::DistillLevels);
+        let levels = !matches!(
+            self,
+            Scheme::Plain | Scheme::Double | Scheme::Distill | Scheme::DistillDouble
+        );
+        let distill = matches!(
+            self,
+            Scheme::Distill | Scheme::DistillDouble | Scheme::DistillLevels
+        );
         problem.controller = if levels {
             ControllerChoice::BasLevels
         } else {
@@ -146,7 +156,10 @@ impl Scheme {
             c.tolerance = 0.0;
             c.backward = (levels && !distill).then_some(swept);
             c.distill = distill;
-            c.double = matches!(self, Scheme::Double | Scheme::LevelsDouble);
+            c.double = matches!(
+                self,
+                Scheme::Double | Scheme::LevelsDouble | Scheme::DistillDouble
+            );
             c.siblings = self == Scheme::LevelsSiblings;
         }
     }

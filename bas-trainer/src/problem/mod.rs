@@ -303,7 +303,9 @@ pub struct FqiTreesConfig {
     /// With `bas` or `bas-levels`: learn one forest over the state and the action, each
     /// target taking the best action on the search's grid, then fit the search's blocks
     /// to that forest's values, every choice valued by the best grid action it can still
-    /// reach (`bas_trainer::distill`; default `false`; at most 4,096 grid actions).
+    /// reach (`bas_trainer::distill`; default `false`; at most 4,096 grid actions). With
+    /// `double`, that forest is two of half the trees each, each picking the best grid
+    /// action for the other to value.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub distill: bool,
 }
@@ -752,7 +754,6 @@ impl Problem {
                 }
                 if let Some((key, set)) = [
                     ("learner.backward", c.backward.is_some()),
-                    ("learner.double", c.double),
                     ("learner.siblings", c.siblings),
                 ]
                 .into_iter()
