@@ -177,7 +177,6 @@ fn an_interrupted_run_leaves_no_truncated_file() {
     for frac in [0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 0.5, 0.4, 0.97, 0.99] {
         let mut child = job();
         std::thread::sleep(whole.mul_f64(frac));
-        let finished = child.try_wait().unwrap().is_some();
         let _ = child.kill();
         let _ = child.wait();
         if out.exists() {
@@ -192,7 +191,9 @@ fn an_interrupted_run_leaves_no_truncated_file() {
                 std::fs::remove_file(dir.path().join(&name)).unwrap();
             }
         }
-        if caught_mid_write || finished {
+        // A run that finished before the kill was waited on too long (the machine's load
+        // changed since the timing run): the other fractions are still tried.
+        if caught_mid_write {
             break;
         }
     }
