@@ -2,7 +2,10 @@
 //! state and the action, each target bootstrapping from the best action on the search's
 //! grid (Ernst et al. 2005's FQI with the action as an input, maximised exhaustively);
 //! then the search's blocks are fitted to `F`: at every search point, each choice is
-//! valued by the best `F` over the grid actions it can still reach.
+//! valued by the best `F` over the grid actions it can still reach. A block is its
+//! group's mean forest plus its choice's deviation forest, so that the gap between
+//! choices is fitted as a function of its own; with `double`, `F` is two half forests,
+//! each valuing the other's best action.
 //!
 //! Why: fitted level by level, BAS estimates the gap between "increase" and "decrease"
 //! from values that are mostly the state's, through one regression per level, and at
