@@ -364,12 +364,7 @@ fn agreement(
 ) -> Result<Vec<f64>> {
     let image = bas_runtime::trainer_support::PolicyImage::new_checked(spec.clone())?;
     let policy = image.policy()?;
-    let states: Vec<Vec<f32>> = samples
-        .rows
-        .iter()
-        .step_by((samples.rows.len() / 2000).max(1))
-        .map(|r| r.state.iter().map(|&x| x as f32).collect())
-        .collect();
+    let states = samples.spread_states(2000);
     let q = |s: &[f32], a: &[f32]| {
         let z = input(&policy, s, a);
         f64::from(f.predict(&z[..inputs.k]))

@@ -166,6 +166,16 @@ impl Samples {
         }
     }
 
+    /// The states of about `at_most` transitions spread evenly over the set (every one
+    /// when there are fewer), in `f32` as a policy reads them: where a diagnosis walks.
+    pub fn spread_states(&self, at_most: usize) -> Vec<Vec<f32>> {
+        self.rows
+            .iter()
+            .step_by((self.rows.len() / at_most.max(1)).max(1))
+            .map(|r| r.state.iter().map(|&x| x as f32).collect())
+            .collect()
+    }
+
     /// Every transition's reward, in order.
     pub fn rewards(&self) -> Vec<f64> {
         self.rows.iter().map(|r| r.reward).collect()

@@ -372,12 +372,7 @@ fn print_path(
     reference: Option<&truth::Truth>,
 ) -> Result<(), Error> {
     let policy = Policy::new_checked(blob)?;
-    let states: Vec<Vec<f32>> = samples
-        .rows
-        .iter()
-        .step_by((samples.rows.len() / 2000).max(1))
-        .map(|r| r.state.iter().map(|&x| x as f32).collect())
-        .collect();
+    let states = samples.spread_states(2000);
     let report: PathReport = match reference {
         Some(t) => {
             // The example's state is (cos theta, sin theta, theta_dot).
