@@ -103,12 +103,7 @@ impl Inputs {
 
     /// `F` at every grid action from the state part of `z`.
     fn all(&self, f: &Forest, z: &[f32; MAX_INPUTS], out: &mut [f32]) {
-        let mut x = *z;
-        let n = self.k - self.sd;
-        for (o, a) in out.iter_mut().zip(self.grid.chunks_exact(n)) {
-            x[self.sd..self.k].copy_from_slice(a);
-            *o = f.predict(&x[..self.k]);
-        }
+        f.predict_rows(&z[..self.k], self.sd, &self.grid, out);
     }
 }
 

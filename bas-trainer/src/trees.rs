@@ -204,6 +204,85 @@ impl Forest {
         sum / self.roots.len().max(1) as f32
     }
 
+    /// [`predict`](Self::predict) at `x` with its inputs from `from` on replaced by each
+    /// row of `rows` in turn (`out.len()` rows of `x.len() - from` values), into `out`.
+    /// Bit for bit the same as `predict` row by row, but each tree is walked once: a split
+    /// on a replaced input divides the rows, any other sends them all one way. FQI over a
+    /// grid of actions evaluates every action at each sample state, and most splits are
+    /// on the state.
+    ///
+    /// # Panics
+    /// If `from > x.len()`, `rows.len() != out.len() * (x.len() - from)`, or `x` is shorter
+    /// than a feature index used by the forest.
+    pub fn predict_rows(&self, x: &[f32], from: usize, rows: &[f32], out: &mut [f32]) {
+        let width = x.len() - from;
+        assert_eq!(
+            rows.len(),
+            out.len() * width,
+            "rows must hold out.len() rows"
+        );
+        out.fill(0.0);
+        let mut idx: Vec<u32> = Vec::with_capacity(out.len());
+        for &r in &self.roots {
+            idx.clear();
+            idx.extend(0..out.len() as u32);
+            self.walk_rows(r as usize, x, from, rows, width, &mut idx, out);
+        }
+        let n = self.roots.len().max(1) as f32;
+        out.iter_mut().for_each(|o| *o /= n);
+    }
+
+    /// Adds the leaf that each row of `idx` reaches from node `i` to its `out`.
+    #[allow(clippy::too_many_arguments)]
+    fn walk_rows(
+        &self,
+        mut i: usize,
+        x: &[f32],
+        from: usize,
+        rows: &[f32],
+        width: usize,
+        mut idx: &mut [u32],
+        out: &mut [f32],
+    ) {
+        loop {
+            let node = self.nodes[i];
+            let f = node.feature as usize;
+            if node.feature == LEAF {
+                for &j in idx.iter() {
+                    out[j as usize] += node.value;
+                }
+                return;
+            }
+            if f < from {
+                i = if x[f] < node.value {
+                    i + 1
+                } else {
+                    node.right as usize
+                };
+                continue;
+            }
+            // Partition: the rows going left first, then those going right.
+            let mut mid = 0;
+            for k in 0..idx.len() {
+                if rows[idx[k] as usize * width + f - from] < node.value {
+                    idx.swap(k, mid);
+                    mid += 1;
+                }
+            }
+            let (left, right) = std::mem::take(&mut idx).split_at_mut(mid);
+            if !left.is_empty() {
+                self.walk_rows(i + 1, x, from, rows, width, left, out);
+            }
+            if right.is_empty() {
+                return;
+            }
+            // The right side goes on in this loop: the recursion is only as deep as the
+            // splits on replaced inputs.
+            idx = right;
+            i = node.right as usize;
+        }
+    }
+
     /// Number of leaves of tree `t`.
     pub fn leaves(&self, t: usize) -> usize {
         self.nodes[self.tree_range(t)]
@@ -1339,6 +1418,47 @@ mod test {
             check_layout(&forest, d);
             assert_eq!(forest.n_trees(), 5);
         }
+    }
+
+    #[test]
+    fn predict_rows_is_predict_row_by_row() {
+        // Inputs 2 and 3 are the replaced ones; the target depends on them and on the
+        // others, so the trees split on both kinds.
+        let (n, d) = (600, 4);
+        let x = random_data(n, d, 21);
+        let y: Vec<f64> = x
+            .chunks(d)
+            .map(|r| f64::from(r[0] + r[1] * r[2] - (r[3] * 3.0).sin()))
+            .collect();
+        let forest = fit(&x, d, &y, &params(7, 2), 5).unwrap();
+        let rows = random_data(65, 2, 22);
+        // Rows on the fitted thresholds too, where `<` decides.
+        let mut rows = rows;
+        for node in forest
+            .nodes
+            .iter()
+            .filter(|n| n.feature >= 2 && !n.is_leaf())
+        {
+            rows.extend([node.value, node.value]);
+        }
+        let m = rows.len() / 2;
+        let mut out = vec![f32::NAN; m];
+        for z in x.chunks(d).take(40) {
+            forest.predict_rows(z, 2, &rows, &mut out);
+            for (j, row) in rows.chunks(2).enumerate() {
+                let whole = [z[0], z[1], row[0], row[1]];
+                assert_eq!(
+                    out[j].to_bits(),
+                    forest.predict(&whole).to_bits(),
+                    "row {j}"
+                );
+            }
+        }
+        // No rows, and every input replaced.
+        forest.predict_rows(&x[..d], 2, &[], &mut []);
+        let mut one = [0f32];
+        forest.predict_rows(&x[..d], 0, &x[d..2 * d], &mut one);
+        assert_eq!(one[0].to_bits(), forest.predict(&x[d..2 * d]).to_bits());
     }
 
     /// Every tree of `forest` leads `row` to a leaf of value `t` (the mean over trees

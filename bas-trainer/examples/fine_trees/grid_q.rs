@@ -23,12 +23,13 @@ fn inputs(s: &[f64], u: f64) -> [f32; 4] {
 
 /// The best of `grid` at state `s` by `forest`, and its value.
 fn best(forest: &Forest, s: &[f64], grid: &[f64]) -> (f64, f32) {
-    grid.iter()
-        .map(|&u| (u, forest.predict(&inputs(s, u))))
-        .fold(
-            (0.0, f32::NEG_INFINITY),
-            |b, c| if c.1 > b.1 { c } else { b },
-        )
+    let rows: Vec<f32> = grid.iter().map(|&u| inputs(s, u)[3]).collect();
+    let mut q = vec![0f32; grid.len()];
+    forest.predict_rows(&inputs(s, 0.0), 3, &rows, &mut q);
+    grid.iter().zip(q).fold(
+        (0.0, f32::NEG_INFINITY),
+        |b, (&u, v)| if v > b.1 { (u, v) } else { b },
+    )
 }
 
 /// FQI for `iterations` on `samples`, each iteration's targets from the last forest's best
