@@ -1,6 +1,8 @@
 //! Extra-Trees fit time at the FQI scale of car-on-the-hill: 80,000 rows of d = 3
 //! (10,000 transitions expanded to 8 bits), smooth targets, default parameters
-//! (K = d, n_min = 2).
+//! (K = d, n_min = 2); and a forest over (state, action) evaluated at all 256 actions of
+//! an 8-bit grid from one state, as FQI with the action as an input (`learner.distill`)
+//! does for every sample: one walk per action against one walk per tree (`predict_rows`).
 
 use std::hint::black_box;
 
@@ -40,5 +42,43 @@ fn bench_fit(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_fit);
+fn bench_grid(c: &mut Criterion) {
+    // The car's 10,000 transitions with the action an input, 10 trees.
+    let (x, y) = data();
+    let (x, y) = (&x[..10_000 * D], &y[..10_000]);
+    let params = ExtraTreesParams {
+        n_trees: 10,
+        ..ExtraTreesParams::default()
+    };
+    let forest = fit(x, D, y, &params, 7).unwrap();
+    let grid: Vec<f32> = (0..256).map(|i| -1.0 + 2.0 * i as f32 / 255.0).collect();
+    let states: Vec<[f32; D]> = x
+        .chunks_exact(D)
+        .take(100)
+        .map(|r| [r[0], r[1], 0.0])
+        .collect();
+    let mut out = vec![0f32; grid.len()];
+    let mut group = c.benchmark_group("forest_at_256_actions_10k_10_trees_100_states");
+    group.bench_function("predict_each_action", |b| {
+        b.iter(|| {
+            for s in &states {
+                for (o, &a) in out.iter_mut().zip(&grid) {
+                    *o = forest.predict(&[s[0], s[1], a]);
+                }
+                black_box(&out);
+            }
+        })
+    });
+    group.bench_function("predict_rows", |b| {
+        b.iter(|| {
+            for s in &states {
+                forest.predict_rows(s, 2, &grid, &mut out);
+                black_box(&out);
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_fit, bench_grid);
 criterion_main!(benches);
