@@ -2,7 +2,7 @@
 //! (10,000 transitions expanded to 8 bits), smooth targets, default parameters
 //! (K = d, n_min = 2); and a forest over (state, action) evaluated at all 256 actions of
 //! an 8-bit grid from one state, as FQI with the action as an input (`learner.distill`)
-//! does for every sample: one walk per action against one walk per tree (`predict_rows`).
+//! does for every sample: one walk per action against one walk per tree (`predict_grid`).
 
 use std::hint::black_box;
 
@@ -69,10 +69,10 @@ fn bench_grid(c: &mut Criterion) {
             }
         })
     });
-    group.bench_function("predict_rows", |b| {
+    group.bench_function("predict_grid", |b| {
         b.iter(|| {
             for s in &states {
-                forest.predict_rows(s, 2, &grid, &mut out);
+                forest.predict_grid(s, 2, &grid, &mut out);
                 black_box(&out);
             }
         })

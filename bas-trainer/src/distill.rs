@@ -103,7 +103,7 @@ impl Inputs {
 
     /// `F` at every grid action from the state part of `z`.
     fn all(&self, f: &Forest, z: &[f32; MAX_INPUTS], out: &mut [f32]) {
-        f.predict_rows(&z[..self.k], self.sd, &self.grid, out);
+        f.predict_grid(&z[..self.k], self.sd, &self.grid, out);
     }
 }
 

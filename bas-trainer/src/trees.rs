@@ -214,7 +214,7 @@ impl Forest {
     /// # Panics
     /// If `from > x.len()`, `rows.len() != out.len() * (x.len() - from)`, or `x` is shorter
     /// than a feature index used by the forest.
-    pub fn predict_rows(&self, x: &[f32], from: usize, rows: &[f32], out: &mut [f32]) {
+    pub fn predict_grid(&self, x: &[f32], from: usize, rows: &[f32], out: &mut [f32]) {
         let width = x.len() - from;
         assert_eq!(
             rows.len(),
@@ -226,7 +226,7 @@ impl Forest {
         for &r in &self.roots {
             idx.clear();
             idx.extend(0..out.len() as u32);
-            self.walk_rows(r as usize, x, from, rows, width, &mut idx, out);
+            self.walk_grid(r as usize, x, from, rows, width, &mut idx, out);
         }
         let n = self.roots.len().max(1) as f32;
         out.iter_mut().for_each(|o| *o /= n);
@@ -234,7 +234,7 @@ impl Forest {
 
     /// Adds the leaf that each row of `idx` reaches from node `i` to its `out`.
     #[allow(clippy::too_many_arguments)]
-    fn walk_rows(
+    fn walk_grid(
         &self,
         mut i: usize,
         x: &[f32],
@@ -271,7 +271,7 @@ impl Forest {
             }
             let (left, right) = std::mem::take(&mut idx).split_at_mut(mid);
             if !left.is_empty() {
-                self.walk_rows(i + 1, x, from, rows, width, left, out);
+                self.walk_grid(i + 1, x, from, rows, width, left, out);
             }
             if right.is_empty() {
                 return;
@@ -1421,7 +1421,7 @@ mod test {
     }
 
     #[test]
-    fn predict_rows_is_predict_row_by_row() {
+    fn predict_grid_is_predict_row_by_row() {
         // Inputs 2 and 3 are the replaced ones; the target depends on them and on the
         // others, so the trees split on both kinds.
         let (n, d) = (600, 4);
@@ -1444,7 +1444,7 @@ mod test {
         let m = rows.len() / 2;
         let mut out = vec![f32::NAN; m];
         for z in x.chunks(d).take(40) {
-            forest.predict_rows(z, 2, &rows, &mut out);
+            forest.predict_grid(z, 2, &rows, &mut out);
             for (j, row) in rows.chunks(2).enumerate() {
                 let whole = [z[0], z[1], row[0], row[1]];
                 assert_eq!(
@@ -1455,9 +1455,9 @@ mod test {
             }
         }
         // No rows, and every input replaced.
-        forest.predict_rows(&x[..d], 2, &[], &mut []);
+        forest.predict_grid(&x[..d], 2, &[], &mut []);
         let mut one = [0f32];
-        forest.predict_rows(&x[..d], 0, &x[d..2 * d], &mut one);
+        forest.predict_grid(&x[..d], 0, &x[d..2 * d], &mut one);
         assert_eq!(one[0].to_bits(), forest.predict(&x[d..2 * d]).to_bits());
     }
 
