@@ -66,7 +66,7 @@ enum Command {
 
 #[derive(Debug, Args)]
 struct SpecArgs {
-    /// The paper's problem: pendulum, double-integrator or car-on-hill.
+    /// The paper's problem: pendulum, double-integrator, car-on-hill or bicycle.
     #[arg(long, value_name = "D")]
     domain: String,
 }
@@ -89,7 +89,7 @@ struct CheckArgs {
 
 #[derive(Debug, Args)]
 struct PlantArgs {
-    /// Plant: pendulum, double-integrator or car-on-hill.
+    /// Plant: pendulum, double-integrator, car-on-hill or bicycle.
     #[arg(long, value_name = "D")]
     domain: String,
     /// Half-width of the plant's uniform actuator noise [default: the plant's].
@@ -136,7 +136,7 @@ struct CollectArgs {
 #[derive(Debug, Args)]
 struct TrainArgs {
     /// The paper's problem (its spec in bas-trainer/specs/) and plant: pendulum,
-    /// double-integrator or car-on-hill ...
+    /// double-integrator, car-on-hill or bicycle ...
     #[arg(long, value_name = "D", conflicts_with = "spec")]
     domain: Option<String>,
     /// ... or your own problem spec (TOML), learned from --samples.
