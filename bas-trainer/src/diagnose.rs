@@ -50,6 +50,9 @@ pub struct LevelStats {
     pub noise: Option<f64>,
     /// Share of decisions whose gap is below its standard error: about a coin flip.
     pub within_noise: Option<f64>,
+    /// Share of decisions whose gap is exactly 0: the blocks cannot tell the choices
+    /// apart, and the runtime's tie rule (the first allowed choice) decides.
+    pub ties: f64,
     /// Against a reference ([`greedy_path_against`]; `None` without one).
     pub reference: Option<ReferenceStats>,
 }
@@ -141,7 +144,7 @@ fn walk(
         bas_runtime::Basis::CompactTrees(t) => t.trees_per_block(),
         _ => 0,
     };
-    let mut sums = vec![[0f64; 5]; steps];
+    let mut sums = vec![[0f64; 6]; steps];
     // Per level: agreements, regret, value error (against the reference).
     let mut judged = vec![[0f64; 3]; steps];
     let mut chosen: Vec<Vec<f64>> = vec![Vec::with_capacity(states.len()); n];
@@ -175,6 +178,7 @@ fn walk(
             if let Some(o) = other {
                 let gap = f64::from(v) - f64::from(values[o]);
                 acc[1] += gap;
+                acc[5] += f64::from(u8::from(gap == 0.0));
                 if per_block > 0 {
                     let var = |c: usize, leaves: &mut [f32]| {
                         let m = policy.tree_values(&z[..policy.inputs()], first + c, leaves);
@@ -233,6 +237,7 @@ fn walk(
                     gap: acc[1] / compared,
                     noise: (per_block > 0).then(|| acc[2] / compared),
                     within_noise: (per_block > 0).then(|| acc[3] / compared),
+                    ties: acc[5] / compared,
                     reference: q.map(|_| ReferenceStats {
                         agrees: j[0] / m,
                         regret: j[1] / m,

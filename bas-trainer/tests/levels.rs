@@ -140,8 +140,15 @@ fn the_diagnosis_walks_the_controllers_path() {
     let best = -(0.4f64 - f64::from(policy.actions()[0].grid_value(5))).powi(2);
     for l in &report.levels {
         assert!((l.value - best).abs() < 1e-4, "{l:?} best {best}");
-        assert!(l.gap > 0.0 && l.noise.is_some(), "{l:?}");
+        assert!(l.gap > 0.0 && l.noise.is_some() && l.ties == 0.0, "{l:?}");
     }
+    // Without the sweep, one iteration leaves the levels above the last untrained: their
+    // blocks tie everywhere, and the diagnosis says so.
+    let p = problem(|p| fqi(p).backward = Some(false));
+    let untrained = train(&samples, &TrainConfig::new(p), &Silent).unwrap();
+    let report = greedy_path(&Policy::new_checked(&untrained.blob).unwrap(), &states).unwrap();
+    let ties: Vec<f64> = report.levels.iter().map(|l| l.ties).collect();
+    assert_eq!(ties, [1.0, 1.0, 0.0]);
     assert_eq!(
         greedy_path(&policy, &[vec![0.1, 0.2]]).unwrap_err(),
         DiagnoseError::StateLength {

@@ -384,16 +384,17 @@ fn print_path(
         }
         None => greedy_path(&policy, &states)?,
     };
-    println!("  level value gap noise within_noise agrees regret value_error");
+    println!("  level value gap noise within_noise tied agrees regret value_error");
     for l in &report.levels {
         let r = l.reference.unwrap_or_default();
         println!(
-            "  {} {:.3} {:.3} {:.3} {:.2} {:.2} {:.3} {:.3}",
+            "  {} {:.3} {:.3} {:.3} {:.2} {:.2} {:.2} {:.3} {:.3}",
             l.level,
             l.value,
             l.gap,
             l.noise.unwrap_or(f64::NAN),
             l.within_noise.unwrap_or(f64::NAN),
+            l.ties,
             r.agrees,
             r.regret,
             r.value_error

@@ -68,8 +68,8 @@ pub fn greedy_path(p: &bas_trainer::diagnose::PathReport) -> String {
     let _ = writeln!(s, "greedy search from {} states", p.states);
     let _ = writeln!(
         s,
-        "{:>5} {:>12} {:>10} {:>10} {:>12}",
-        "level", "value", "gap", "noise", "gap < noise"
+        "{:>5} {:>12} {:>10} {:>10} {:>12} {:>8}",
+        "level", "value", "gap", "noise", "gap < noise", "tied"
     );
     for l in &p.levels {
         let opt = |v: Option<f64>, pct: bool| match v {
@@ -79,12 +79,13 @@ pub fn greedy_path(p: &bas_trainer::diagnose::PathReport) -> String {
         };
         let _ = writeln!(
             s,
-            "{:>5} {:>12.4} {:>10.4} {:>10} {:>12}",
+            "{:>5} {:>12.4} {:>10.4} {:>10} {:>12} {:>8}",
             l.level,
             l.value,
             l.gap,
             opt(l.noise, false),
-            opt(l.within_noise, true)
+            opt(l.within_noise, true),
+            opt(Some(l.ties), true)
         );
     }
     let spread: Vec<String> = p.action_spread.iter().map(|x| format!("{x:.3}")).collect();
