@@ -11,12 +11,14 @@
 //! The controllers: BAS with joint decisions (section 3.3; 4 choices per query), BAS
 //! searching one variable at a time (ADPRL 2011; 2 choices per query), the literature's 9
 //! joint actions (`discrete:3`: T x d on {-2, 0, 2} x {-0.02, 0, 0.02}) and Lagoudakis &
-//! Parr's 5 (`axes`: one variable at an end of its range, or neither). All learn by FQI
-//! with Extra-Trees (`specs/bicycle-trees.toml`; LSPI over grids and polynomials did not
-//! balance). FQI runs `lookahead` environment steps deep: that many iterations for the
-//! discrete controllers and for `bas-levels` (one backward sweep over the search levels
-//! per iteration, with sibling targets), and that many per binary decision of a step for
-//! a plain search (`bas`, `bas-seq`).
+//! Parr's 5 (`axes`: one variable at an end of its range, or neither), and `bas-distill`:
+//! the joint search's blocks per level distilled from one forest over state and action
+//! (`learner.distill`). All learn by FQI with Extra-Trees (`specs/bicycle-trees.toml`;
+//! LSPI over grids and polynomials did not balance). FQI runs `lookahead` environment
+//! steps deep: that many iterations for the discrete controllers, for `bas-distill` (on
+//! its forest) and for `bas-levels` (one backward sweep over the search levels per
+//! iteration, with sibling targets), and that many per binary decision of a step for a
+//! plain search (`bas`, `bas-seq`).
 
 use std::path::Path;
 
@@ -41,7 +43,7 @@ pub struct Protocol {
     pub common: Repetitions,
     /// Numbers of random training episodes.
     pub episodes: Vec<usize>,
-    /// Controllers (`bas`, `bas-seq`, `discrete:3`, `axes`).
+    /// Controllers (`bas`, `bas-levels`, `bas-seq`, `bas-distill`, `discrete:3`, `axes`).
     pub controllers: Vec<String>,
     /// Bits per action variable of the BAS controllers.
     pub bits: u8,
@@ -61,7 +63,7 @@ pub const SPEC: &str = include_str!("../../specs/bicycle-trees.toml");
 impl Protocol {
     /// The default protocol, or the quick preset.
     pub fn preset(quick: bool) -> Self {
-        let controllers = ["bas-levels", "bas-seq", "discrete:3", "axes"]
+        let controllers = ["bas-levels", "bas-seq", "bas-distill", "discrete:3", "axes"]
             .map(String::from)
             .to_vec();
         if quick {
@@ -123,13 +125,16 @@ impl Protocol {
     /// The problem `ctl` learns.
     pub fn config(&self, ctl: &str) -> Result<TrainConfig> {
         let mut problem = Problem::from_toml(SPEC, "specs/bicycle-trees.toml")?;
-        problem.controller = ctl.parse()?;
+        // `bas-distill` is bas-levels learned through distillation.
+        let distill = ctl == "bas-distill";
+        problem.controller = if distill { "bas-levels" } else { ctl }.parse()?;
         problem.set_bits(self.bits);
         if let Architecture::Trees { trees, n_min, .. } = &mut problem.architecture {
             *trees = self.n_trees;
             *n_min = self.n_min;
         }
         let per_step = match problem.controller {
+            _ if distill => 1,
             ControllerChoice::Bas => usize::from(self.bits),
             ControllerChoice::BasSeq => usize::from(self.bits) * problem.actions.len(),
             _ => 1,
@@ -138,7 +143,8 @@ impl Protocol {
         if let (Learner::FqiTrees(c), ControllerChoice::BasLevels) =
             (&mut problem.learner, problem.controller)
         {
-            c.siblings = true;
+            c.siblings = !distill;
+            c.distill = distill;
         }
         problem.check()?;
         Ok(TrainConfig::new(problem))
