@@ -57,15 +57,16 @@ pub struct Protocol {
     pub n_min: usize,
 }
 
+/// The controllers of the default protocol and of the quick preset.
+pub const CONTROLLERS: [&str; 5] = ["bas-levels", "bas-seq", "bas-distill", "discrete:3", "axes"];
+
 /// The experiment's problem: the bicycle learned by FQI with Extra-Trees.
 pub const SPEC: &str = include_str!("../../specs/bicycle-trees.toml");
 
 impl Protocol {
     /// The default protocol, or the quick preset.
     pub fn preset(quick: bool) -> Self {
-        let controllers = ["bas-levels", "bas-seq", "bas-distill", "discrete:3", "axes"]
-            .map(String::from)
-            .to_vec();
+        let controllers = CONTROLLERS.map(String::from).to_vec();
         if quick {
             Protocol {
                 common: Repetitions {

@@ -248,6 +248,46 @@ impl Protocol {
         }
     }
 
+    /// The bicycle's protocol with only `controllers` and, if given, other numbers of
+    /// training `episodes`: its controllers differ in cost by an order of magnitude, so
+    /// that the costly ones can run apart (each such run is merged with its own shards).
+    pub fn bicycle_subset(self, controllers: &[String], episodes: &[usize]) -> Result<Self> {
+        let Protocol::Bicycle(mut p) = self else {
+            return Err(TrainError::Config(format!(
+                "controllers and episodes: only the bicycle experiment takes them, not {}",
+                self.name()
+            )));
+        };
+        if !controllers.is_empty() {
+            for (i, c) in controllers.iter().enumerate() {
+                if controllers[..i].contains(c) {
+                    return Err(TrainError::Config(format!(
+                        "controllers: '{c}' is named twice"
+                    )));
+                }
+                p.config(c).map_err(|e| {
+                    TrainError::Config(format!(
+                        "controllers: '{c}': {e}; the bicycle experiment's: {}",
+                        bicycle::CONTROLLERS.join(", ")
+                    ))
+                })?;
+            }
+            p.controllers = controllers.to_vec();
+        }
+        if !episodes.is_empty() {
+            if episodes.contains(&0) {
+                return Err(TrainError::Config(
+                    "episodes: every number of training episodes must be at least 1".into(),
+                ));
+            }
+            let mut e = episodes.to_vec();
+            e.sort_unstable();
+            e.dedup();
+            p.episodes = e;
+        }
+        Ok(Protocol::Bicycle(p))
+    }
+
     /// Settings every experiment has.
     pub fn common(&self) -> &Repetitions {
         match self {
@@ -541,4 +581,50 @@ pub fn deterministic_tests(plant: &dyn Plant) -> bool {
         &mut n2[..sd],
     );
     n1 == n2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bicycle() -> Protocol {
+        Protocol::of("bicycle", false, None, None, 0).unwrap()
+    }
+
+    fn names(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn bicycle_subset_keeps_the_named_controllers_and_sorted_episodes() {
+        let p = bicycle()
+            .bicycle_subset(&names(&["bas-distill", "axes"]), &[1_000, 100, 1_000])
+            .unwrap();
+        let Protocol::Bicycle(b) = &p else {
+            panic!("not the bicycle")
+        };
+        assert_eq!(b.controllers, names(&["bas-distill", "axes"]));
+        assert_eq!(b.episodes, vec![100, 1_000]);
+        assert_eq!(b.jobs().len(), b.common.reps * 2 * 2);
+        // Empty lists keep the defaults.
+        let Protocol::Bicycle(d) = bicycle().bicycle_subset(&[], &[]).unwrap() else {
+            panic!("not the bicycle")
+        };
+        assert_eq!(d.controllers, names(&bicycle::CONTROLLERS));
+        assert_eq!(d.episodes, vec![100, 300, 1_000]);
+    }
+
+    #[test]
+    fn bicycle_subset_refuses_what_it_cannot_run() {
+        let err = |p: Protocol, c: &[&str], e: &[usize]| {
+            p.bicycle_subset(&names(c), e).unwrap_err().to_string()
+        };
+        let unknown = err(bicycle(), &["axes", "nope"], &[]);
+        assert!(unknown.starts_with("controllers: 'nope': "), "{unknown}");
+        assert!(unknown.contains("bas-distill"), "{unknown}");
+        assert!(err(bicycle(), &["axes", "axes"], &[]).contains("named twice"));
+        assert!(err(bicycle(), &[], &[100, 0]).starts_with("episodes: "));
+        let pendulum = Protocol::of("pendulum", true, None, None, 0).unwrap();
+        assert!(err(pendulum, &["axes"], &[]).contains("not pendulum"));
+    }
 }

@@ -43,6 +43,14 @@ pub struct ExperimentArgs {
     /// (`train --mirror`), a departure from the paper's protocol.
     #[arg(long)]
     pub mirror: bool,
+    /// Bicycle only: the controllers to run, comma-separated (default: all five, see
+    /// EXPERIMENTS.md); the shards of one sweep must name the same ones.
+    #[arg(long, value_delimiter = ',')]
+    pub controllers: Vec<String>,
+    /// Bicycle only: the numbers of random training episodes, comma-separated (default
+    /// 100,300,1000).
+    #[arg(long, value_delimiter = ',')]
+    pub episodes: Vec<usize>,
 }
 
 /// `bas-trainer merge`.
@@ -68,10 +76,11 @@ pub fn run_experiment(args: &ExperimentArgs) -> Result<()> {
         .iter()
         .map(|n| {
             let p = Protocol::of(n, args.quick, args.reps, args.test_episodes, args.seed)?;
-            if args.mirror {
-                p.mirrored()
-            } else {
+            let p = if args.mirror { p.mirrored()? } else { p };
+            if args.controllers.is_empty() && args.episodes.is_empty() {
                 Ok(p)
+            } else {
+                p.bicycle_subset(&args.controllers, &args.episodes)
             }
         })
         .collect::<Result<Vec<_>>>()?;
