@@ -25,7 +25,8 @@
 //! - keys: `transitions` (swing-up 30000, car 10000), `trees` (10), `n_min` (swing-up 10,
 //!   car 2), `horizon` (environment steps FQI must resolve: swing-up 30, car 40; the
 //!   paper's scheme gets `bits x horizon` iterations, a backward sweep `horizon`),
-//!   `diagnose=1` (print the greedy path's levels for the first set; on the swing-up also
+//!   `first` (the first training set, 1: a long sweep runs in parts),
+//!   `diagnose=1` (print the greedy path's levels for set `first`; on the swing-up also
 //!   against its optimal action value by value iteration, `truth.rs`, and that value's
 //!   own greedy return on the grid: the best any controller of this resolution can do).
 //!
@@ -201,6 +202,8 @@ fn main() -> Result<(), Error> {
     let n_min = key("n_min", 10, 2);
     let horizon = key("horizon", 30, 40);
     let diagnose = key("diagnose", 0, 0) != 0;
+    // A long sweep can run in parts: sets `first..=SETS`, one line per set as it ends.
+    let first = key("first", 1, 1) as u64;
 
     let car_config = PlantConfig {
         noise: None,
@@ -244,7 +247,7 @@ fn main() -> Result<(), Error> {
     });
     println!("scheme bits set score reached iterations train_s");
     let mut results: BTreeMap<(Scheme, u8), Vec<f64>> = BTreeMap::new();
-    for set in 1..=sets {
+    for set in first..=sets {
         for &b in &bits {
             let mut cfg0 = base.clone();
             cfg0.problem.set_bits(b);
@@ -317,7 +320,7 @@ fn main() -> Result<(), Error> {
                     "{} {b} {set} {score:.1} {reached} {iterations} {secs:.1}",
                     scheme.name()
                 );
-                if diagnose && set == 1 {
+                if diagnose && set == first {
                     print_path(&trained.blob, &samples, reference.as_ref())?;
                 }
                 results
