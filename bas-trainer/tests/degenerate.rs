@@ -179,27 +179,30 @@ fn an_interrupted_run_leaves_no_truncated_file() {
         std::thread::sleep(whole.mul_f64(frac));
         let _ = child.kill();
         let _ = child.wait();
-        if out.exists() {
-            // Only a complete file can be there.
-            Samples::load(&out).unwrap();
-        }
+        let mut tmp = None;
         for e in std::fs::read_dir(dir.path()).unwrap() {
             let name = e.unwrap().file_name().into_string().unwrap();
             assert!(name == "big.csv" || name.starts_with(".bas-tmp-"), "{name}");
             if name.starts_with(".bas-tmp-") {
-                caught_mid_write = true;
-                std::fs::remove_file(dir.path().join(&name)).unwrap();
+                tmp = Some(name);
             }
         }
-        // A run that finished before the kill was waited on too long (the machine's load
-        // changed since the timing run): the other fractions are still tried.
-        if caught_mid_write {
+        if let Some(name) = tmp {
+            // Caught mid-write: the output must not be there, complete or not.
+            assert!(!out.exists(), "a killed run left {}", out.display());
+            std::fs::remove_file(dir.path().join(&name)).unwrap();
+            caught_mid_write = true;
             break;
+        }
+        // A run that ended before its kill (the machine's load changed since the timing
+        // run): only a complete file can be there, and the other fractions are still tried.
+        if out.exists() {
+            Samples::load(&out).unwrap();
+            std::fs::remove_file(&out).unwrap();
         }
     }
     assert!(
         caught_mid_write,
         "never interrupted a write; the test needs a slower job"
     );
-    assert!(!out.exists(), "a killed run left {}", out.display());
 }
