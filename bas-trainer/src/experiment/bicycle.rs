@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use super::stats::Aggregate;
 use super::{derive_seed, mean_ci, Headline, Job, Record, Repetitions};
-use crate::error::Result;
+use crate::error::{Result, TrainError};
 use crate::plot::{self, LineChart};
 use crate::presets::ControllerChoice;
 use crate::problem::{Architecture, Problem};
@@ -100,6 +100,39 @@ impl Protocol {
                 n_min: 5,
             }
         }
+    }
+
+    /// This protocol with only `controllers` and, if not empty, these numbers of training
+    /// `episodes` (sorted, each once); empty lists keep the protocol's.
+    pub fn subset(mut self, controllers: &[String], episodes: &[usize]) -> Result<Self> {
+        for (i, c) in controllers.iter().enumerate() {
+            if controllers[..i].contains(c) {
+                return Err(TrainError::Config(format!(
+                    "controllers: '{c}' is named twice"
+                )));
+            }
+            self.config(c).map_err(|e| {
+                TrainError::Config(format!(
+                    "controllers: '{c}': {e}; the bicycle experiment's: {}",
+                    CONTROLLERS.join(", ")
+                ))
+            })?;
+        }
+        if !controllers.is_empty() {
+            self.controllers = controllers.to_vec();
+        }
+        if episodes.contains(&0) {
+            return Err(TrainError::Config(
+                "episodes: every number of training episodes must be at least 1".into(),
+            ));
+        }
+        if !episodes.is_empty() {
+            let mut e = episodes.to_vec();
+            e.sort_unstable();
+            e.dedup();
+            self.episodes = e;
+        }
+        Ok(self)
     }
 
     /// One job per (repetition, controller, episodes).

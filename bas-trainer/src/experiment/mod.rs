@@ -252,40 +252,13 @@ impl Protocol {
     /// training `episodes`: its controllers differ in cost by an order of magnitude, so
     /// that the costly ones can run apart (each such run is merged with its own shards).
     pub fn bicycle_subset(self, controllers: &[String], episodes: &[usize]) -> Result<Self> {
-        let Protocol::Bicycle(mut p) = self else {
+        let Protocol::Bicycle(p) = self else {
             return Err(TrainError::Config(format!(
                 "controllers and episodes: only the bicycle experiment takes them, not {}",
                 self.name()
             )));
         };
-        if !controllers.is_empty() {
-            for (i, c) in controllers.iter().enumerate() {
-                if controllers[..i].contains(c) {
-                    return Err(TrainError::Config(format!(
-                        "controllers: '{c}' is named twice"
-                    )));
-                }
-                p.config(c).map_err(|e| {
-                    TrainError::Config(format!(
-                        "controllers: '{c}': {e}; the bicycle experiment's: {}",
-                        bicycle::CONTROLLERS.join(", ")
-                    ))
-                })?;
-            }
-            p.controllers = controllers.to_vec();
-        }
-        if !episodes.is_empty() {
-            if episodes.contains(&0) {
-                return Err(TrainError::Config(
-                    "episodes: every number of training episodes must be at least 1".into(),
-                ));
-            }
-            let mut e = episodes.to_vec();
-            e.sort_unstable();
-            e.dedup();
-            p.episodes = e;
-        }
-        Ok(Protocol::Bicycle(p))
+        Ok(Protocol::Bicycle(p.subset(controllers, episodes)?))
     }
 
     /// Settings every experiment has.
