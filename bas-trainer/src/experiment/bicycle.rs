@@ -60,6 +60,27 @@ pub struct Protocol {
 /// The controllers of the default protocol and of the quick preset.
 pub const CONTROLLERS: [&str; 5] = ["bas-levels", "bas-seq", "bas-distill", "discrete:3", "axes"];
 
+/// How one of the experiment's controllers is learned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Variant {
+    /// The controller kind of that name, learned by FQI with trees.
+    Learned(ControllerChoice),
+    /// `bas-distill`: `bas-levels`, its blocks distilled from one forest over state and
+    /// action (`learner.distill`).
+    Distilled,
+}
+
+impl std::str::FromStr for Variant {
+    type Err = TrainError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "bas-distill" => Ok(Variant::Distilled),
+            _ => Ok(Variant::Learned(s.parse()?)),
+        }
+    }
+}
+
 /// The experiment's problem: the bicycle learned by FQI with Extra-Trees.
 pub const SPEC: &str = include_str!("../../specs/bicycle-trees.toml");
 
@@ -159,26 +180,30 @@ impl Protocol {
     /// The problem `ctl` learns.
     pub fn config(&self, ctl: &str) -> Result<TrainConfig> {
         let mut problem = Problem::from_toml(SPEC, "specs/bicycle-trees.toml")?;
-        // `bas-distill` is bas-levels learned through distillation.
-        let distill = ctl == "bas-distill";
-        problem.controller = if distill { "bas-levels" } else { ctl }.parse()?;
+        let variant: Variant = ctl.parse()?;
+        problem.controller = match variant {
+            Variant::Learned(c) => c,
+            Variant::Distilled => ControllerChoice::BasLevels,
+        };
         problem.set_bits(self.bits);
         if let Architecture::Trees { trees, n_min, .. } = &mut problem.architecture {
             *trees = self.n_trees;
             *n_min = self.n_min;
         }
-        let per_step = match problem.controller {
-            _ if distill => 1,
-            ControllerChoice::Bas => usize::from(self.bits),
-            ControllerChoice::BasSeq => usize::from(self.bits) * problem.actions.len(),
+        // FQI iterations per environment step of lookahead.
+        let per_step = match variant {
+            Variant::Learned(ControllerChoice::Bas) => usize::from(self.bits),
+            Variant::Learned(ControllerChoice::BasSeq) => {
+                usize::from(self.bits) * problem.actions.len()
+            }
             _ => 1,
         };
         problem.learner.set_iterations(self.lookahead * per_step);
         if let (Learner::FqiTrees(c), ControllerChoice::BasLevels) =
             (&mut problem.learner, problem.controller)
         {
-            c.siblings = !distill;
-            c.distill = distill;
+            c.siblings = variant != Variant::Distilled;
+            c.distill = variant == Variant::Distilled;
         }
         problem.check()?;
         Ok(TrainConfig::new(problem))
