@@ -46,6 +46,7 @@ use bas_runtime::{Controller, Policy};
 use bas_trainer::diagnose::{greedy_path, greedy_path_against, PathReport};
 use bas_trainer::experiment::car::collect_exactly;
 use bas_trainer::experiment::evaluate_full;
+use bas_trainer::experiment::stats::Stat;
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::{Architecture, Learner};
 use bas_trainer::progress::Silent;
@@ -353,15 +354,10 @@ fn main() -> Result<(), Error> {
                 ok.last().copied().unwrap_or(f64::NAN)
             );
         } else {
-            let n = v.len() as f64;
-            let mean = v.iter().sum::<f64>() / n;
-            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-            println!(
-                "{} {b} {} {mean:.1} {:.1}",
-                scheme.name(),
-                v.len(),
-                1.96 * (var / n).sqrt()
-            );
+            // The experiments' statistics: Student's t over the sets, as EXPERIMENTS.md reports.
+            if let Some(s) = Stat::of(v) {
+                println!("{} {b} {} {:.1} {:.1}", scheme.name(), s.n, s.mean, s.ci95);
+            }
         }
     }
     Ok(())
