@@ -355,8 +355,14 @@ fn main() -> Result<(), Error> {
             );
         } else {
             // The experiments' statistics: Student's t over the sets, as EXPERIMENTS.md reports.
+            // One set has no interval: print "-" rather than Stat's zero width.
             if let Some(s) = Stat::of(v) {
-                println!("{} {b} {} {:.1} {:.1}", scheme.name(), s.n, s.mean, s.ci95);
+                let ci = if s.n > 1 {
+                    format!("{:.1}", s.ci95)
+                } else {
+                    "-".to_string()
+                };
+                println!("{} {b} {} {:.1} {ci}", scheme.name(), s.n, s.mean);
             }
         }
     }
