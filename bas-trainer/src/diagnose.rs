@@ -3,8 +3,8 @@
 //! the runner-up, and, for tree ensembles, how large that gap is against the noise of
 //! the ensemble's means.
 //!
-//! The walk is the runtime's own: the same [`Search`], the same normalisation and the
-//! same block values ([`PolicyValues::block_values_from`]), so the path is the one
+//! The walk is the runtime's own: the same search ([`Walk`]: joint or sequential), the
+//! same normalisation and the same block values ([`PolicyValues::block_values_from`]), so the path is the one
 //! `Controller::decide` takes.
 //!
 //! Given a reference action value (from a model: dynamic programming, an analytic
@@ -14,14 +14,18 @@
 //! values' error grows down the search.
 
 use bas_runtime::trainer_support::PolicyValues;
-use bas_runtime::{ControllerKind, Policy, Search, MAX_ACTION_VARS, MAX_INPUTS};
+use bas_runtime::{Policy, MAX_ACTION_VARS, MAX_INPUTS};
+
+use crate::walk::Walk;
 
 /// What went wrong when diagnosing a policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
 pub enum DiagnoseError {
-    /// The policy's controller is not BAS (`bas` or `bas-levels`).
-    #[error("the policy is not BAS (bas or bas-levels), so it has no search to follow")]
+    /// The policy's controller is not BAS (`bas`, `bas-levels` or `bas-sequential`).
+    #[error(
+        "the policy is not BAS (bas, bas-levels or bas-sequential), so it has no search to follow"
+    )]
     NotBas,
     /// A state has the wrong length.
     #[error("a state has {got} values, the policy {expected}")]
@@ -104,11 +108,11 @@ pub fn greedy_path_against(
 }
 
 /// The best `q(state, a)` over the grid actions `search` can still reach.
-fn best_below(search: &Search, state: &[f32], q: ActionValue<'_>) -> f64 {
+fn best_below(search: &Walk, state: &[f32], q: ActionValue<'_>) -> f64 {
     if search.done() {
         let mut a = [0f32; MAX_ACTION_VARS];
         search.values(&mut a);
-        return q(state, &a[..search.points().len()]);
+        return q(state, &a[..search.variables()]);
     }
     let allowed = search.allowed_mask();
     (0..search.choices())
@@ -126,19 +130,15 @@ fn walk(
     states: &[Vec<f32>],
     q: Option<ActionValue<'_>>,
 ) -> Result<PathReport, DiagnoseError> {
-    let levels = match policy.controller() {
-        ControllerKind::Bas => false,
-        ControllerKind::BasLevels => true,
-        _ => return Err(DiagnoseError::NotBas),
-    };
+    let start = Walk::of(policy).ok_or(DiagnoseError::NotBas)?;
     if states.is_empty() {
         return Err(DiagnoseError::NoStates);
     }
     let sd = policy.state_dim();
     let spaces = policy.actions();
     let n = spaces.len();
-    let group = 1usize << n;
-    let steps = usize::from(Search::new(spaces).steps());
+    let group = start.choices();
+    let steps = start.steps();
     let per_block = match policy.basis() {
         bas_runtime::Basis::Trees(t) => t.trees_per_block(),
         bas_runtime::Basis::CompactTrees(t) => t.trees_per_block(),
@@ -158,13 +158,13 @@ fn walk(
         }
         let mut z = [0f32; MAX_INPUTS];
         policy.normalise(s, &mut z);
-        let mut search = Search::new(spaces);
+        let mut search = start.clone();
         let mut a = [0f32; MAX_ACTION_VARS];
         while !search.done() {
             let step = search.step();
             search.values(&mut a);
             policy.normalise_from(sd, &a[..n], &mut z[sd..sd + n]);
-            let first = if levels { usize::from(step) * group } else { 0 };
+            let first = search.first_block();
             let mut values = vec![0f32; group];
             policy.block_values_from(&z[..policy.inputs()], first, &mut values);
             let allowed = search.allowed_mask();
@@ -173,7 +173,7 @@ fn walk(
             let other = (0..group)
                 .filter(|&c| c != best && allowed & (1 << c) != 0)
                 .max_by(|&x, &y| values[x].total_cmp(&values[y]));
-            let acc = &mut sums[usize::from(step)];
+            let acc = &mut sums[step];
             acc[0] += f64::from(v);
             if let Some(o) = other {
                 let gap = f64::from(v) - f64::from(values[o]);
@@ -208,7 +208,7 @@ fn walk(
                         taken_ref = r;
                     }
                 }
-                let j = &mut judged[usize::from(step)];
+                let j = &mut judged[step];
                 // Equal to the best: either way the best action is still reachable.
                 j[0] += f64::from(u8::from(taken_ref >= best_ref));
                 j[1] += best_ref - taken_ref;

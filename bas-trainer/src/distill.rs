@@ -12,9 +12,10 @@
 //! fine resolutions the gaps drown in the trees' noise (EXPERIMENTS.md, fine
 //! resolutions). Here the Bellman iterations happen once, on `F`, a whole environment
 //! step each, and the blocks learn noise-free targets: what is deployed is still BAS
-//! (`bits` queries of `2^n` blocks), answering as `F`'s best grid action would.
+//! (`bits` queries of `2^n` blocks, or `n x bits` of 2 for the sequential search),
+//! answering as `F`'s best grid action would.
 
-use bas_runtime::{Policy, PolicySpec, Search, MAX_ACTION_VARS, MAX_INPUTS};
+use bas_runtime::{Policy, PolicySpec, MAX_ACTION_VARS, MAX_INPUTS};
 use rayon::prelude::*;
 
 use crate::dataset::{input, Template};
@@ -23,31 +24,43 @@ use crate::fqi::{export_compact_trees, export_trees, join, leaf_cap, FqiReport};
 use crate::problem::{Deploy, FqiTreesConfig, TreeEncoding};
 use crate::samples::Samples;
 use crate::trees::{self, Coding, ExtraTreesParams, Forest};
+use crate::walk::Walk;
 
 /// Most grid actions distillation enumerates: every target maximises over all of them.
 pub const MAX_GRID: usize = 4096;
 
 /// The search's grid in depth-first order of its choices (so that every search node's
-/// actions are one contiguous run), and for each step the allowed choices and the
-/// number of grid actions below a node of that depth.
+/// actions are one contiguous run), and for each step the allowed choices, the first
+/// value block of its decision and the number of grid actions below a node of that depth.
 struct Grid {
     actions: Vec<[f32; MAX_ACTION_VARS]>,
     allowed: Vec<Vec<usize>>,
+    first: Vec<usize>,
     below: Vec<usize>,
+    /// Choices of one decision: `2^n` (joint search) or 2 (sequential).
+    choices: usize,
 }
 
 impl Grid {
     fn of(t: &Template) -> Result<Self> {
         let p = t.policy();
-        let spaces = p.actions();
-        let mut search = Search::new(spaces);
-        let (mut allowed, mut below) = (Vec::new(), Vec::new());
-        // Every node of one depth allows the same choices: walk one path to read them.
+        let start = Walk::of(&p).ok_or_else(|| {
+            TrainError::Config(format!(
+                "learner.distill fits the blocks of a BAS search; this controller is {:?}",
+                p.controller()
+            ))
+        })?;
+        let mut search = start.clone();
+        let (mut allowed, mut first, mut below) = (Vec::new(), Vec::new(), Vec::new());
+        // Every node of one depth allows the same choices and asks the same blocks (the
+        // sequential search's order of variables does not depend on the choices): walk
+        // one path to read them.
         while !search.done() {
             let mask = search.allowed_mask();
             let choices: Vec<usize> = (0..search.choices())
                 .filter(|&c| mask & (1 << c) != 0)
                 .collect();
+            first.push(search.first_block());
             search.apply(choices[0]);
             allowed.push(choices);
         }
@@ -64,24 +77,26 @@ impl Grid {
             )));
         }
         let mut actions = Vec::with_capacity(size);
-        fn leaves(s: &Search, allowed: &[Vec<usize>], out: &mut Vec<[f32; MAX_ACTION_VARS]>) {
+        fn leaves(s: &Walk, allowed: &[Vec<usize>], out: &mut Vec<[f32; MAX_ACTION_VARS]>) {
             if s.done() {
                 let mut a = [0f32; MAX_ACTION_VARS];
                 s.values(&mut a);
                 out.push(a);
                 return;
             }
-            for &c in &allowed[usize::from(s.step())] {
+            for &c in &allowed[s.step()] {
                 let mut child = s.clone();
                 child.apply(c);
                 leaves(&child, allowed, out);
             }
         }
-        leaves(&Search::new(spaces), &allowed, &mut actions);
+        leaves(&start, &allowed, &mut actions);
         Ok(Grid {
             actions,
             allowed,
+            first,
             below,
+            choices: start.choices(),
         })
     }
 }
@@ -108,13 +123,12 @@ impl Inputs {
 }
 
 /// Learns `F` by FQI on `samples` and fits the template's BAS blocks (`bas`: one block
-/// per choice over every level; `bas-levels`: one per level and choice) to it; returns
-/// the spec stored as `deploy` says.
+/// per choice over every level; `bas-levels`: one per level and choice; `bas-sequential`:
+/// one per variable and choice) to it; returns the spec stored as `deploy` says.
 #[allow(clippy::too_many_arguments)]
 pub fn fqi_trees_distilled(
     samples: &Samples,
     t: &Template,
-    levels: bool,
     cfg: &FqiTreesConfig,
     params: &ExtraTreesParams,
     deploy: &Deploy,
@@ -227,9 +241,11 @@ pub fn fqi_trees_distilled(
     // The blocks' rows: at each depth of two paths from every sample state (towards the
     // sample's own action, which spreads the rows over the grid as the samples do, and
     // towards F's best, where the policy will go), a target for every allowed choice.
-    let group = 1usize << nv;
+    // A group is the blocks one decision chooses among: block `first + c` is choice `c`.
+    let group = grid.choices;
     let steps = grid.allowed.len();
-    let groups = if levels { steps } else { 1 };
+    let groups = p.blocks() / group;
+    let start = Walk::of(&p).ok_or_else(|| TrainError::Config("not a BAS search".into()))?;
     type Row = (usize, [f32; MAX_INPUTS], Vec<(usize, f64)>);
     let per_state: Vec<Vec<Row>> = (0..n)
         .into_par_iter()
@@ -242,8 +258,7 @@ pub fn fqi_trees_distilled(
                 let mut out = Vec::new();
                 let mut from = usize::MAX;
                 for (pi, &leaf) in [taken, best].iter().enumerate() {
-                    let spaces = p.actions();
-                    let mut search = Search::new(spaces);
+                    let mut search = start.clone();
                     let mut lo = 0usize;
                     for depth in 0..steps {
                         let below = grid.below[depth + 1];
@@ -263,7 +278,7 @@ pub fn fqi_trees_distilled(
                                     (c, f64::from(v))
                                 })
                                 .collect();
-                            out.push((if levels { depth } else { 0 }, row, values));
+                            out.push((grid.first[depth] / group, row, values));
                         }
                         lo += j * below;
                         search.apply(grid.allowed[depth][j]);

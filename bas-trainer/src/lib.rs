@@ -34,6 +34,7 @@ pub mod progress;
 pub mod samples;
 pub mod train;
 pub mod trees;
+pub mod walk;
 
 pub use error::{Result, TrainError};
 pub use problem::{Learner, LearnerKind, Problem};

@@ -263,11 +263,9 @@ pub fn train(samples: &Samples, cfg: &TrainConfig, progress: &dyn Progress) -> R
         Learner::FqiTrees(c) if c.distill => {
             report.learning_samples = samples.rows.len();
             let params = tree_params()?;
-            let levels = problem.controller == ControllerChoice::BasLevels;
             let (spec, r) = crate::distill::fqi_trees_distilled(
                 samples,
                 &t,
-                levels,
                 c,
                 &params,
                 &problem.deploy,

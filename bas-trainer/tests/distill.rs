@@ -112,7 +112,7 @@ fn the_distilled_search_takes_the_forests_best_actions() {
         .into_iter()
         .min_by(|a, b| (a - 0.4).abs().total_cmp(&(b - 0.4).abs()))
         .unwrap() as f32;
-    for controller in ["bas", "bas-levels"] {
+    for controller in ["bas", "bas-levels", "bas-seq"] {
         let set = |p: &mut Problem| p.controller = controller.parse().unwrap();
         let [at0, at1] = decide(problem(set));
         assert!(at0 > 0.0, "{controller}: goes on at x = 0, took {at0}");
@@ -131,6 +131,82 @@ fn the_distilled_search_takes_the_forests_best_actions() {
         assert!(
             at0 > 0.0 && at1 == near,
             "{controller}, double: {at0} {at1}"
+        );
+    }
+}
+
+/// Two action variables on 2-bit grids, one terminal step from x = 0 with reward
+/// `-(a - 0.4)^2 - (b + 0.6)^2`: every BAS search, joint or sequential, distilled from the
+/// forest, takes the grid point nearest (0.4, -0.6).
+#[test]
+fn distillation_serves_the_joint_and_the_sequential_search_over_two_variables() {
+    let spec = SPEC
+        .replace("bits = 3", "bits = 2")
+        .replace("iterations = 2", "iterations = 1")
+        + r#"
+[[actions]]
+name = "b"
+range = [-1.0, 1.0]
+bits = 2
+"#;
+    let base = Problem::from_toml(&spec, "distill.rs").unwrap();
+    let t = TrainConfig::new(base.clone()).template().unwrap();
+    let values = |j: usize| -> Vec<f64> {
+        let space = t.policy().actions()[j];
+        (0..space.levels())
+            .map(|k| f64::from(space.grid_value(k)))
+            .collect()
+    };
+    let nearest = |grid: &[f64], x: f64| {
+        grid.iter()
+            .copied()
+            .min_by(|p, q| (p - x).abs().total_cmp(&(q - x).abs()))
+            .unwrap() as f32
+    };
+    let (ga, gb) = (values(0), values(1));
+    let mut rows = Vec::new();
+    for _ in 0..2 {
+        for &a in &ga {
+            for &b in &gb {
+                rows.push(Transition {
+                    episode: rows.len() as u32,
+                    step: 0,
+                    state: vec![0.0],
+                    action: vec![a, b],
+                    reward: -(a - 0.4).powi(2) - (b + 0.6).powi(2),
+                    next: vec![0.0],
+                    terminal: true,
+                    truncated: false,
+                });
+            }
+        }
+    }
+    let samples = Samples {
+        state_dim: 1,
+        action_dim: 2,
+        rows,
+    };
+    for controller in ["bas", "bas-levels", "bas-seq"] {
+        let mut p = base.clone();
+        p.controller = controller.parse().unwrap();
+        let trained = train(&samples, &TrainConfig::new(p), &Silent).unwrap();
+        let agreement = &trained.report.fqi.as_ref().unwrap().distilled_agreement;
+        assert!(
+            agreement.iter().all(|&a| a == 1.0),
+            "{controller}: {agreement:?}"
+        );
+        let policy = Policy::new_checked(&trained.blob).unwrap();
+        // One per decision: 2 bits of joint decisions, or 2 bits of each variable in turn.
+        let decisions = if controller == "bas-seq" { 4 } else { 2 };
+        assert_eq!(agreement.len(), decisions, "{controller}");
+        let mut ctl = Controller::new(policy);
+        let d = ctl
+            .decide(&[0.0], UNLIMITED, &mut SimCounter::new())
+            .unwrap();
+        assert_eq!(
+            [d.action[0], d.action[1]],
+            [nearest(&ga, 0.4), nearest(&gb, -0.6)],
+            "{controller}"
         );
     }
 }

@@ -11,12 +11,12 @@
 //! The controllers: BAS with joint decisions (section 3.3; 4 choices per query), BAS
 //! searching one variable at a time (ADPRL 2011; 2 choices per query), the literature's 9
 //! joint actions (`discrete:3`: T x d on {-2, 0, 2} x {-0.02, 0, 0.02}) and Lagoudakis &
-//! Parr's 5 (`axes`: one variable at an end of its range, or neither), and `bas-distill`:
-//! the joint search's blocks per level distilled from one forest over state and action
-//! (`learner.distill`). All learn by FQI with Extra-Trees (`specs/bicycle-trees.toml`;
+//! Parr's 5 (`axes`: one variable at an end of its range, or neither), and `bas-distill`
+//! and `bas-seq-distill`: the joint search's blocks per level, or the sequential search's
+//! blocks, distilled from one forest over state and action (`learner.distill`). All learn by FQI with Extra-Trees (`specs/bicycle-trees.toml`;
 //! LSPI over grids and polynomials did not balance). FQI runs `lookahead` environment
-//! steps deep: that many iterations for the discrete controllers, for `bas-distill` (on
-//! its forest) and for `bas-levels` (one backward sweep over the search levels per
+//! steps deep: that many iterations for the discrete controllers, for the distilled ones
+//! (on their forest) and for `bas-levels` (one backward sweep over the search levels per
 //! iteration, with sibling targets), and that many per binary decision of a step for a
 //! plain search (`bas`, `bas-seq`).
 
@@ -43,7 +43,8 @@ pub struct Protocol {
     pub common: Repetitions,
     /// Numbers of random training episodes.
     pub episodes: Vec<usize>,
-    /// Controllers (`bas`, `bas-levels`, `bas-seq`, `bas-distill`, `discrete:3`, `axes`).
+    /// Controllers (`bas`, `bas-levels`, `bas-seq`, `bas-distill`, `bas-seq-distill`,
+    /// `discrete:3`, `axes`).
     pub controllers: Vec<String>,
     /// Bits per action variable of the BAS controllers.
     pub bits: u8,
@@ -58,16 +59,23 @@ pub struct Protocol {
 }
 
 /// The controllers of the default protocol and of the quick preset.
-pub const CONTROLLERS: [&str; 5] = ["bas-levels", "bas-seq", "bas-distill", "discrete:3", "axes"];
+pub const CONTROLLERS: [&str; 6] = [
+    "bas-levels",
+    "bas-seq",
+    "bas-distill",
+    "bas-seq-distill",
+    "discrete:3",
+    "axes",
+];
 
 /// How one of the experiment's controllers is learned.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Variant {
     /// The controller kind of that name, learned by FQI with trees.
     Learned(ControllerChoice),
-    /// `bas-distill`: `bas-levels`, its blocks distilled from one forest over state and
-    /// action (`learner.distill`).
-    Distilled,
+    /// `bas-distill` (`bas-levels`) and `bas-seq-distill` (`bas-seq`): the controller's
+    /// blocks distilled from one forest over state and action (`learner.distill`).
+    Distilled(ControllerChoice),
 }
 
 impl std::str::FromStr for Variant {
@@ -75,7 +83,8 @@ impl std::str::FromStr for Variant {
 
     fn from_str(s: &str) -> Result<Self> {
         match s {
-            "bas-distill" => Ok(Variant::Distilled),
+            "bas-distill" => Ok(Variant::Distilled(ControllerChoice::BasLevels)),
+            "bas-seq-distill" => Ok(Variant::Distilled(ControllerChoice::BasSeq)),
             _ => Ok(Variant::Learned(s.parse()?)),
         }
     }
@@ -182,8 +191,7 @@ impl Protocol {
         let mut problem = Problem::from_toml(SPEC, "specs/bicycle-trees.toml")?;
         let variant: Variant = ctl.parse()?;
         problem.controller = match variant {
-            Variant::Learned(c) => c,
-            Variant::Distilled => ControllerChoice::BasLevels,
+            Variant::Learned(c) | Variant::Distilled(c) => c,
         };
         problem.set_bits(self.bits);
         if let Architecture::Trees { trees, n_min, .. } = &mut problem.architecture {
@@ -199,11 +207,10 @@ impl Protocol {
             _ => 1,
         };
         problem.learner.set_iterations(self.lookahead * per_step);
-        if let (Learner::FqiTrees(c), ControllerChoice::BasLevels) =
-            (&mut problem.learner, problem.controller)
-        {
-            c.siblings = variant != Variant::Distilled;
-            c.distill = variant == Variant::Distilled;
+        if let Learner::FqiTrees(c) = &mut problem.learner {
+            let distilled = matches!(variant, Variant::Distilled(_));
+            c.distill = distilled;
+            c.siblings = !distilled && problem.controller == ControllerChoice::BasLevels;
         }
         problem.check()?;
         Ok(TrainConfig::new(problem))

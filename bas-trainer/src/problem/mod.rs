@@ -300,7 +300,7 @@ pub struct FqiTreesConfig {
     /// trees per block).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub siblings: bool,
-    /// With `bas` or `bas-levels`: learn one forest over the state and the action, each
+    /// With `bas`, `bas-levels` or `bas-seq`: learn one forest over the state and the action, each
     /// target taking the best action on the search's grid, then fit the search's blocks
     /// to that forest's values, every choice valued by the best grid action it can still
     /// reach (`bas_trainer::distill`; default `false`; at most 4,096 grid actions). With
@@ -741,13 +741,13 @@ impl Problem {
             if c.distill {
                 if !matches!(
                     self.controller,
-                    ControllerChoice::Bas | ControllerChoice::BasLevels
+                    ControllerChoice::Bas | ControllerChoice::BasLevels | ControllerChoice::BasSeq
                 ) {
                     return Err(SettingError::new(
                         "learner.distill",
                         true,
                         format!(
-                            "false unless controller = \"bas\" or \"bas-levels\" (this is {})",
+                            "false unless controller = \"bas\", \"bas-levels\" or \"bas-seq\" (this is {})",
                             self.controller
                         ),
                     ));

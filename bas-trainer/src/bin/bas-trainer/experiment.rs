@@ -43,7 +43,7 @@ pub struct ExperimentArgs {
     /// (`train --mirror`), a departure from the paper's protocol.
     #[arg(long)]
     pub mirror: bool,
-    /// Bicycle only: the controllers to run, comma-separated (default: all five, see
+    /// Bicycle only: the controllers to run, comma-separated (default: all six, see
     /// EXPERIMENTS.md); the shards of one sweep must name the same ones.
     #[arg(long, value_delimiter = ',')]
     pub controllers: Vec<String>,
