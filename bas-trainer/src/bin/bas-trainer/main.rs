@@ -261,7 +261,7 @@ struct InspectArgs {
 
 #[derive(Debug, Args)]
 struct DiagnoseArgs {
-    /// Policy blob (bas or bas-levels).
+    /// Policy blob (bas, bas-levels or bas-sequential).
     policy: PathBuf,
     /// The problem spec whose state columns the samples are read by.
     #[arg(long, value_name = "FILE")]
