@@ -44,12 +44,7 @@ struct Grid {
 impl Grid {
     fn of(t: &Template) -> Result<Self> {
         let p = t.policy();
-        let start = Walk::of(&p).ok_or_else(|| {
-            TrainError::Config(format!(
-                "learner.distill fits the blocks of a BAS search; this controller is {:?}",
-                p.controller()
-            ))
-        })?;
+        let start = search_of(&p)?;
         let mut search = start.clone();
         let (mut allowed, mut first, mut below) = (Vec::new(), Vec::new(), Vec::new());
         // Every node of one depth allows the same choices and asks the same blocks (the
@@ -99,6 +94,16 @@ impl Grid {
             choices: start.choices(),
         })
     }
+}
+
+/// The BAS search whose blocks distillation fits, from the centre.
+fn search_of<'s, 'a>(p: &'s Policy<'a>) -> Result<Walk<'s, 'a>> {
+    Walk::of(p).ok_or_else(|| {
+        TrainError::Config(format!(
+            "learner.distill fits the blocks of a BAS search; this controller is {:?}",
+            p.controller()
+        ))
+    })
 }
 
 /// `F`'s inputs: the policy's normalised state then action, as the blocks see them.
@@ -245,7 +250,7 @@ pub fn fqi_trees_distilled(
     let group = grid.choices;
     let steps = grid.allowed.len();
     let groups = p.blocks() / group;
-    let start = Walk::of(&p).ok_or_else(|| TrainError::Config("not a BAS search".into()))?;
+    let start = search_of(&p)?;
     type Row = (usize, [f32; MAX_INPUTS], Vec<(usize, f64)>);
     let per_state: Vec<Vec<Row>> = (0..n)
         .into_par_iter()
