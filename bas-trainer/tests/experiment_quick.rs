@@ -138,4 +138,29 @@ fn bicycle_quick_runs_every_controller() {
             assert!(m("steps") >= 1.0 && m("steps") <= b.horizon as f64);
         }
     }
+
+    // The controllers run apart, as two sweeps, merge into what the single run wrote.
+    let parts = tempfile::tempdir().unwrap();
+    let (first, second) = b.controllers.split_at(3);
+    for (dir, ctls) in [("a", first), ("b", second)] {
+        let sub = p.clone().bicycle_subset(ctls, &[]).unwrap();
+        run_one(&sub, &parts.path().join(dir), None).unwrap();
+    }
+    let merged = merge_partials(&[parts.path().to_path_buf()]).unwrap();
+    assert_eq!(merged.len(), 1);
+    assert_eq!(merged[0].0, p);
+    let out = tempfile::tempdir().unwrap();
+    merged[0].0.finish(&merged[0].1, out.path()).unwrap();
+    for f in ["summary.json", "records.csv", "curves.csv"] {
+        assert_eq!(
+            std::fs::read(dir.join(f)).unwrap(),
+            std::fs::read(out.path().join(f)).unwrap(),
+            "{f} differs between a single run and its controllers' sweeps merged"
+        );
+    }
+    // A controller in two sweeps is refused, as any other difference in settings is.
+    let e = merge_partials(&[parts.path().join("a"), dir.clone()])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("different settings"), "{e}");
 }

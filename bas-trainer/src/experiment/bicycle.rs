@@ -165,6 +165,34 @@ impl Protocol {
         Ok(self)
     }
 
+    /// Two sweeps that differ in their controllers alone, none in both, as one: this
+    /// protocol's controllers, then `other`'s. `None` when anything else differs.
+    pub fn joined(&self, other: &Self) -> Option<Self> {
+        let same_settings = Protocol {
+            controllers: other.controllers.clone(),
+            ..self.clone()
+        } == *other;
+        if !same_settings
+            || self
+                .controllers
+                .iter()
+                .any(|c| other.controllers.contains(c))
+        {
+            return None;
+        }
+        let mut joined = self.clone();
+        joined.controllers.extend(other.controllers.iter().cloned());
+        Some(joined)
+    }
+
+    /// The index of the job that wrote `r` (its repetition, controller and episodes).
+    pub fn job_of(&self, r: &Record) -> Option<usize> {
+        let (nc, ne) = (self.controllers.len(), self.episodes.len());
+        let c = self.controllers.iter().position(|c| *c == r.series)?;
+        let e = self.episodes.iter().position(|&e| e as f64 == r.x)?;
+        (r.rep < self.common.reps).then_some(r.rep * nc * ne + c * ne + e)
+    }
+
     /// One job per (repetition, controller, episodes).
     pub fn jobs(&self) -> Vec<Job> {
         let (nc, ne) = (self.controllers.len(), self.episodes.len());

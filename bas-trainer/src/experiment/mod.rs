@@ -261,6 +261,25 @@ impl Protocol {
         Ok(Protocol::Bicycle(p.subset(controllers, episodes)?))
     }
 
+    /// Two sweeps of one experiment as one, where they differ in their controllers
+    /// alone and share none: the bicycle's, run apart by `controllers`. `None` for any
+    /// other pair.
+    pub fn joined(&self, other: &Self) -> Option<Self> {
+        match (self, other) {
+            (Protocol::Bicycle(a), Protocol::Bicycle(b)) => a.joined(b).map(Protocol::Bicycle),
+            _ => None,
+        }
+    }
+
+    /// The index in [`Protocol::jobs`] of the job that wrote `r`, for the protocols that
+    /// [`Protocol::joined`] makes; `None` for the others.
+    pub fn job_of(&self, r: &Record) -> Option<usize> {
+        match self {
+            Protocol::Bicycle(p) => p.job_of(r),
+            _ => None,
+        }
+    }
+
     /// Settings every experiment has.
     pub fn common(&self) -> &Repetitions {
         match self {

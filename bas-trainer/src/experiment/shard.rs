@@ -4,7 +4,8 @@
 //! repetition lands in the same shard) and writes `partial-K-of-N.json`: the protocol,
 //! the shard and its records. `merge` reads the partials of an experiment, checks that
 //! they share one protocol and cover shards `1..=N` exactly once, puts the records back
-//! in job order and finishes exactly as a single run does.
+//! in job order and finishes exactly as a single run does. The bicycle's sweeps of
+//! different controllers (`controllers`, run apart for their cost) merge into one.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -150,55 +151,90 @@ pub fn merge_partials(paths: &[PathBuf]) -> Result<Vec<(Protocol, Vec<Record>)>>
     }
     let mut out = Vec::new();
     for (name, parts) in by {
-        let (f0, first) = &parts[0];
-        let n = first.shard.n;
-        let mut seen = vec![None::<&Path>; n];
-        for (f, p) in &parts {
-            if p.protocol != first.protocol {
-                return Err(TrainError::Config(format!(
-                    "merge {name}: {} and {} come from different settings",
-                    f0.display(),
-                    f.display()
-                )));
+        // One sweep per protocol, in the order their first partial sorts.
+        let mut sweeps: Vec<(Protocol, Vec<(PathBuf, Partial)>)> = Vec::new();
+        for (f, p) in parts {
+            match sweeps.iter_mut().find(|(q, _)| *q == p.protocol) {
+                Some((_, v)) => v.push((f, p)),
+                None => sweeps.push((p.protocol.clone(), vec![(f, p)])),
             }
-            if p.shard.n != n {
-                return Err(TrainError::Config(format!(
-                    "merge {name}: {} is a slice of {} but {} of {n}",
-                    f.display(),
-                    p.shard.n,
-                    f0.display()
-                )));
+        }
+        // Sweeps of different controllers join before any is checked, so that a slice
+        // run with other settings is named as such, not as a missing shard.
+        let mut joined = sweeps[0].0.clone();
+        for (p, parts) in &sweeps[1..] {
+            joined = joined.joined(p).ok_or_else(|| {
+                TrainError::Config(format!(
+                    "merge {name}: {} and {} come from different settings (only the \
+                     bicycle's sweeps join, where their controllers alone differ, none in both)",
+                    sweeps[0].1[0].0.display(),
+                    parts[0].0.display()
+                ))
+            })?;
+        }
+        let several = sweeps.len() > 1;
+        let mut records = Vec::new();
+        for (_, parts) in sweeps {
+            records.extend(merge_sweep(name, parts)?);
+        }
+        if several {
+            for r in &mut records {
+                // Every record is of a job of its own sweep, so it has one in the join.
+                r.job = joined.job_of(r).ok_or_else(|| {
+                    TrainError::Config(format!("merge {name}: a record outside its sweep"))
+                })?;
             }
-            if let Some(prev) = seen[p.shard.k - 1] {
-                return Err(TrainError::Config(format!(
-                    "merge {name}: shard {} appears twice ({} and {})",
-                    p.shard,
-                    prev.display(),
-                    f.display()
-                )));
-            }
-            seen[p.shard.k - 1] = Some(f);
+            records.sort_by_key(|r| r.job);
         }
-        if let Some(k) = seen.iter().position(Option::is_none) {
-            return Err(TrainError::Config(format!(
-                "merge {name}: shard {}/{n} is missing",
-                k + 1
-            )));
-        }
-        let protocol = first.protocol.clone();
-        let want: Vec<usize> = protocol.jobs().iter().map(|j| j.index).collect();
-        let mut records: Vec<Record> = parts.into_iter().flat_map(|(_, p)| p.records).collect();
-        records.sort_by_key(|r| r.job); // stable: keeps each job's own order
-        let mut have: Vec<usize> = records.iter().map(|r| r.job).collect();
-        have.dedup();
-        if have != want {
-            return Err(TrainError::Config(format!(
-                "merge {name}: the partials do not hold every job of the sweep"
-            )));
-        }
+        let protocol = joined;
         out.push((protocol, records));
     }
     Ok(out)
+}
+
+/// The records of one sweep's partials (one protocol), checked to cover its shards
+/// `1..=N` once each and every job, in job order.
+fn merge_sweep(name: &str, parts: Vec<(PathBuf, Partial)>) -> Result<Vec<Record>> {
+    let (f0, first) = &parts[0];
+    let n = first.shard.n;
+    let mut seen = vec![None::<&Path>; n];
+    for (f, p) in &parts {
+        if p.shard.n != n {
+            return Err(TrainError::Config(format!(
+                "merge {name}: {} is a slice of {} but {} of {n}",
+                f.display(),
+                p.shard.n,
+                f0.display()
+            )));
+        }
+        if let Some(prev) = seen[p.shard.k - 1] {
+            return Err(TrainError::Config(format!(
+                "merge {name}: shard {} appears twice ({} and {})",
+                p.shard,
+                prev.display(),
+                f.display()
+            )));
+        }
+        seen[p.shard.k - 1] = Some(f);
+    }
+    if let Some(k) = seen.iter().position(Option::is_none) {
+        return Err(TrainError::Config(format!(
+            "merge {name}: shard {}/{n} is missing from the sweep of {}",
+            k + 1,
+            f0.display()
+        )));
+    }
+    let want: Vec<usize> = first.protocol.jobs().iter().map(|j| j.index).collect();
+    let mut records: Vec<Record> = parts.into_iter().flat_map(|(_, p)| p.records).collect();
+    records.sort_by_key(|r| r.job); // stable: keeps each job's own order
+    let mut have: Vec<usize> = records.iter().map(|r| r.job).collect();
+    have.dedup();
+    if have != want {
+        return Err(TrainError::Config(format!(
+            "merge {name}: the partials do not hold every job of the sweep"
+        )));
+    }
+    Ok(records)
 }
 
 #[cfg(test)]

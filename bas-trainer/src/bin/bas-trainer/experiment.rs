@@ -44,7 +44,8 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub mirror: bool,
     /// Bicycle only: the controllers to run, comma-separated (default: all six, see
-    /// EXPERIMENTS.md); the shards of one sweep must name the same ones.
+    /// EXPERIMENTS.md); the shards of one sweep must name the same ones, and `merge`
+    /// joins sweeps of different controllers.
     #[arg(long, value_delimiter = ',')]
     pub controllers: Vec<String>,
     /// Bicycle only: the numbers of random training episodes, comma-separated (default
