@@ -187,10 +187,14 @@ impl Protocol {
 
     /// The index of the job that wrote `r` (its repetition, controller and episodes).
     pub fn job_of(&self, r: &Record) -> Option<usize> {
-        let (nc, ne) = (self.controllers.len(), self.episodes.len());
         let c = self.controllers.iter().position(|c| *c == r.series)?;
         let e = self.episodes.iter().position(|&e| e as f64 == r.x)?;
-        (r.rep < self.common.reps).then_some(r.rep * nc * ne + c * ne + e)
+        (r.rep < self.common.reps).then(|| self.job_index(r.rep, c * self.episodes.len() + e))
+    }
+
+    /// Where [`Self::jobs`] puts repetition `rep`'s task `task`: repetition-major.
+    fn job_index(&self, rep: usize, task: usize) -> usize {
+        rep * self.controllers.len() * self.episodes.len() + task
     }
 
     /// One job per (repetition, controller, episodes).
@@ -201,7 +205,7 @@ impl Protocol {
             for task in 0..nc * ne {
                 let (c, e) = (task / ne, task % ne);
                 jobs.push(Job {
-                    index: jobs.len(),
+                    index: self.job_index(rep, task),
                     rep,
                     label: format!(
                         "rep {rep} {} {} episodes",

@@ -186,8 +186,7 @@ pub fn merge_partials(paths: &[PathBuf]) -> Result<Vec<(Protocol, Vec<Record>)>>
             }
             records.sort_by_key(|r| r.job);
         }
-        let protocol = joined;
-        out.push((protocol, records));
+        out.push((joined, records));
     }
     Ok(out)
 }
