@@ -19,7 +19,7 @@ use std::path::Path;
 use firmware_sim::plants::{build, Domain, Plant, PlantConfig};
 use serde::{Deserialize, Serialize};
 
-use super::stats::Aggregate;
+use super::stats::{self, Aggregate, Stat};
 use super::{derive_seed, deterministic_tests, evaluate_full, Headline, Job, Record, Repetitions};
 use crate::error::Result;
 use crate::plot::{self, LineChart};
@@ -243,18 +243,15 @@ impl Protocol {
                     let succ = agg
                         .stat("learning", &series, s as f64, "success")
                         .map_or(f64::NAN, |s| s.mean);
-                    let ours = if steps.is_empty() {
-                        format!("never reached the goal (success {:.0}%)", 100.0 * succ)
-                    } else {
-                        let mut v = steps.clone();
-                        v.sort_by(f64::total_cmp);
-                        format!(
-                            "{:.0}-{:.0} steps, median {:.0} (success {:.0}%)",
-                            v[0],
-                            v[v.len() - 1],
-                            v[v.len() / 2],
+                    let ours = match (Stat::of(&steps), stats::median(&steps)) {
+                        // `{median}`: a half step (even count) is shown, not rounded away.
+                        (Some(range), Some(median)) => format!(
+                            "{:.0}-{:.0} steps, median {median} (success {:.0}%)",
+                            range.min,
+                            range.max,
                             100.0 * succ
-                        )
+                        ),
+                        _ => format!("never reached the goal (success {:.0}%)", 100.0 * succ),
                     };
                     rows.push(Headline::new(format!("{series}, {s} samples"), paper, ours));
                 }

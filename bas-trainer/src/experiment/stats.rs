@@ -70,6 +70,18 @@ impl Stat {
     }
 }
 
+/// Median of `xs`: the middle value, or the mean of the two middle ones for an even count.
+pub fn median(xs: &[f64]) -> Option<f64> {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some((v[n / 2 - 1] + v[n / 2]) / 2.0),
+    }
+}
+
 /// One aggregated point: statistics of every metric at `(group, series, x)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Point {
@@ -244,6 +256,14 @@ mod test {
         assert!((s.ci95 - 3.182 * 1.2909944 / 2.0).abs() < 1e-6);
         assert!(Stat::of(&[]).is_none());
         assert_eq!(Stat::of(&[5.0]).unwrap().ci95, 0.0);
+    }
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(&[5.0, 1.0, 3.0]), Some(3.0));
+        // Even: the mean of the two middle values, not the upper one.
+        assert_eq!(median(&[49.0, 4.0, 22.0, 21.0]), Some(21.5));
+        assert_eq!(median(&[]), None);
     }
 
     #[test]
