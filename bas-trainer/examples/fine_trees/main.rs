@@ -46,7 +46,7 @@ use bas_runtime::{Controller, Policy};
 use bas_trainer::diagnose::{greedy_path, greedy_path_against, PathReport};
 use bas_trainer::experiment::car::collect_exactly;
 use bas_trainer::experiment::evaluate_full;
-use bas_trainer::experiment::stats::Stat;
+use bas_trainer::experiment::stats::{self, Stat};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::{Architecture, Learner};
 use bas_trainer::progress::Silent;
@@ -338,13 +338,7 @@ fn main() -> Result<(), Error> {
         if car {
             let mut ok: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
             ok.sort_by(f64::total_cmp);
-            let median = if ok.is_empty() {
-                f64::NAN
-            } else if ok.len() % 2 == 1 {
-                ok[ok.len() / 2]
-            } else {
-                0.5 * (ok[ok.len() / 2 - 1] + ok[ok.len() / 2])
-            };
+            let median = stats::median(&ok).unwrap_or(f64::NAN);
             println!(
                 "{} {b} {} of {}: {median} ({}-{})",
                 scheme.name(),
