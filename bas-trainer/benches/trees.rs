@@ -6,7 +6,7 @@
 
 use std::hint::black_box;
 
-use bas_trainer::trees::{fit, ExtraTreesParams};
+use bas_trainer::trees::{fit, ActionGrid, ExtraTreesParams, GridScratch};
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -69,10 +69,12 @@ fn bench_grid(c: &mut Criterion) {
             }
         })
     });
+    let prepared = ActionGrid::new(1, &grid);
+    let mut scratch = GridScratch::default();
     group.bench_function("predict_grid", |b| {
         b.iter(|| {
             for s in &states {
-                forest.predict_grid(s, 2, &grid, &mut out);
+                forest.predict_grid(s, 2, &prepared, &mut scratch, &mut out);
                 black_box(&out);
             }
         })

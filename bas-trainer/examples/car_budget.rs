@@ -16,7 +16,7 @@ use bas_runtime::{BasisSpec, Policy};
 use bas_trainer::experiment::car::collect_exactly;
 use bas_trainer::experiment::evaluate_full;
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::problem::{Architecture, Deploy, TreeEncoding};
+use bas_trainer::problem::{Architecture, Deploy, Limit, TreeEncoding};
 use bas_trainer::progress::Silent;
 use bas_trainer::{train, LearnerKind, TrainConfig};
 use firmware_sim::plants::{build, Domain, PlantConfig};
@@ -61,8 +61,14 @@ fn main() {
         for &budget in &budgets {
             let mut cfg = base.clone();
             cfg.problem.deploy = Deploy {
-                max_blob_bytes: (budget > 0).then_some(budget),
+                max_blob_bytes: Some(if budget > 0 {
+                    Limit::At(budget as u64)
+                } else {
+                    Limit::Unbounded
+                }),
+                max_cycles: Some(Limit::Unbounded),
                 tree_encoding: Some(TreeEncoding::Compact),
+                ..Deploy::default()
             };
             let t0 = Instant::now();
             let trained = match train(&samples, &cfg, &Silent) {
@@ -102,7 +108,7 @@ fn main() {
                 e.success,
                 e.steps,
             );
-            if let Some(b) = cfg.problem.deploy.max_blob_bytes {
+            if let Some(b) = cfg.problem.deploy.blob_budget() {
                 assert!(trained.blob.len() <= b, "budget exceeded");
             }
         }

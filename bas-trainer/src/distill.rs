@@ -23,7 +23,7 @@ use crate::error::{Result, TrainError};
 use crate::fqi::{export_compact_trees, export_trees, join, leaf_cap, FqiReport};
 use crate::problem::{Deploy, FqiTreesConfig, TreeEncoding};
 use crate::samples::Samples;
-use crate::trees::{self, Coding, ExtraTreesParams, Forest};
+use crate::trees::{self, ActionGrid, Coding, ExtraTreesParams, Forest, GridScratch};
 use crate::walk::Walk;
 
 /// Most grid actions distillation enumerates: every target maximises over all of them.
@@ -111,7 +111,7 @@ struct Inputs {
     k: usize,
     sd: usize,
     /// Each grid action's normalised action inputs (`k - sd` each).
-    grid: Vec<f32>,
+    grid: ActionGrid,
 }
 
 impl Inputs {
@@ -122,8 +122,8 @@ impl Inputs {
     }
 
     /// `F` at every grid action from the state part of `z`.
-    fn all(&self, f: &Forest, z: &[f32; MAX_INPUTS], out: &mut [f32]) {
-        f.predict_grid(&z[..self.k], self.sd, &self.grid, out);
+    fn all(&self, f: &Forest, z: &[f32; MAX_INPUTS], s: &mut GridScratch, out: &mut [f32]) {
+        f.predict_grid(&z[..self.k], self.sd, &self.grid, s, out);
     }
 }
 
@@ -153,11 +153,14 @@ pub fn fqi_trees_distilled(
     let inputs = Inputs {
         k,
         sd,
-        grid: grid
-            .actions
-            .iter()
-            .flat_map(|a| input(&p, &zero_state, &a[..nv])[sd..k].to_vec())
-            .collect(),
+        grid: ActionGrid::new(
+            nv,
+            &grid
+                .actions
+                .iter()
+                .flat_map(|a| input(&p, &zero_state, &a[..nv])[sd..k].to_vec())
+                .collect::<Vec<f32>>(),
+        ),
     };
     let z: Vec<[f32; MAX_INPUTS]> = samples
         .rows
@@ -204,17 +207,23 @@ pub fn fqi_trees_distilled(
                     (
                         vec![0f32; grid.actions.len()],
                         vec![0f32; grid.actions.len()],
+                        GridScratch::default(),
                     )
                 },
-                |(qa, qb), i| {
+                |(qa, qb, scratch), i| {
                     if discount[i] == 0.0 {
                         return reward[i];
                     }
-                    inputs.all(&f, &z_next[i], qa);
                     let best = match &g {
-                        None => f64::from(qa.iter().copied().fold(f32::NEG_INFINITY, f32::max)),
+                        None => f64::from(f.max_grid(
+                            &z_next[i][..inputs.k],
+                            inputs.sd,
+                            &inputs.grid,
+                            scratch,
+                        )),
                         Some(g) => {
-                            inputs.all(g, &z_next[i], qb);
+                            inputs.all(&f, &z_next[i], scratch, qa);
+                            inputs.all(g, &z_next[i], scratch, qb);
                             let (ja, jb) = (argmax(qa), argmax(qb));
                             0.5 * (f64::from(qb[ja]) + f64::from(qa[jb]))
                         }
@@ -255,9 +264,9 @@ pub fn fqi_trees_distilled(
     let per_state: Vec<Vec<Row>> = (0..n)
         .into_par_iter()
         .map_init(
-            || vec![0f32; grid.actions.len()],
-            |q, i| {
-                inputs.all(&f, &z[i], q);
+            || (vec![0f32; grid.actions.len()], GridScratch::default()),
+            |(q, scratch), i| {
+                inputs.all(&f, &z[i], scratch, q);
                 let taken = nearest(&inputs, &z[i][sd..k]);
                 let best = argmax(q);
                 let mut out = Vec::new();
@@ -315,7 +324,7 @@ pub fn fqi_trees_distilled(
     let encoding = deploy.tree_encoding();
     let mut params = *params;
     let per_block = 2 * params.n_trees.max(1);
-    if let Some(budget) = deploy.max_blob_bytes {
+    if let Some(budget) = deploy.blob_budget() {
         let most = means.iter().map(Vec::len).max().unwrap_or(1).max(2);
         if let Some(cap) = leaf_cap(&t.spec, per_block, encoding, budget, most)? {
             params.max_leaves = Some(params.max_leaves.map_or(cap, |m| m.min(cap)));
@@ -404,6 +413,7 @@ fn nearest(inputs: &Inputs, a: &[f32]) -> usize {
     let d = |g: &[f32]| g.iter().zip(a).map(|(x, y)| (x - y) * (x - y)).sum::<f32>();
     inputs
         .grid
+        .rows()
         .chunks_exact(n)
         .enumerate()
         .fold((0, f32::INFINITY), |(b, bd), (j, g)| {

@@ -72,6 +72,19 @@ pub enum TrainError {
         /// What needs them.
         what: String,
     },
+    /// A complete decision of the policy takes more cycles than `[deploy]` allows.
+    #[error(
+        "deploy.max_cycles = {budget}: a complete decision ({queries} queries) needs {needed} cycles on the Cortex-M4F cost model, {} more than the budget (set deploy.period, deploy.clock_hz or deploy.max_cycles)",
+        u64::from(*.needed).saturating_sub(*.budget)
+    )]
+    Cycles {
+        /// Cycles of a complete decision.
+        needed: u32,
+        /// The budget.
+        budget: u64,
+        /// Queries of a complete decision.
+        queries: u32,
+    },
     /// The search diagnosis refused its policy or states.
     #[error("diagnose: {0}")]
     Diagnose(#[from] crate::diagnose::DiagnoseError),

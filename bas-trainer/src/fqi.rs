@@ -319,7 +319,7 @@ pub fn fqi_trees(
     let rows: Vec<Vec<usize>> = (0..d.blocks)
         .map(|b| (0..n).filter(|&i| d.block[i] as usize == b).collect())
         .collect();
-    if let Some(budget) = deploy.max_blob_bytes {
+    if let Some(budget) = deploy.blob_budget() {
         let most_rows = rows.iter().map(Vec::len).max().unwrap_or(1).max(2);
         if let Some(cap) = leaf_cap(&t.spec, params.n_trees, encoding, budget, most_rows)? {
             params.max_leaves = Some(params.max_leaves.map_or(cap, |m| m.min(cap)));
@@ -1112,13 +1112,17 @@ mod test {
         let t = problem.template().unwrap();
         let d = TreeData::from_discrete(&chain::samples(1), &t, GAMMA).unwrap();
         let params = problem.tree_params().unwrap();
+        // The 12-byte trees, whose leaves are the targets' f32 (no budget, no codes).
+        let wide = Deploy {
+            max_blob_bytes: Some(crate::problem::Limit::Unbounded),
+            ..Deploy::default()
+        };
         for k in 1..=4 {
             let cfg = FqiTreesConfig {
                 iterations: k,
                 ..FqiTreesConfig::default()
             };
-            let (spec, report) =
-                fqi_trees(&d, &t, &cfg, &params, &Deploy::default(), 7, &Silent).unwrap();
+            let (spec, report) = fqi_trees(&d, &t, &cfg, &params, &wide, 7, &Silent).unwrap();
             assert_eq!(report.iterations, k);
             let blob = spec.to_blob().unwrap();
             // Every leaf holds one sample: the regression is exact, up to f32.

@@ -1,6 +1,8 @@
 //! `bas-trainer inspect`: everything a blob holds, for people and for tools.
 
-use bas_runtime::{Basis, Controller, ControllerKind, Policy, Skew};
+use bas_runtime::{Basis, ControllerKind, Policy, Skew};
+
+use crate::deploy::{Footprint, Part, FIRMWARE_FLASH_BYTES, PARTS};
 use serde_json::{json, Value};
 
 /// The blob as JSON: controller, domain, discount, action spaces, math kernel, the basis
@@ -128,17 +130,23 @@ pub fn to_json(policy: &Policy<'_>, blob_len: usize) -> Value {
             json!({"kind": "aam", "factor": factor, "initial_step": initial_step, "min_step": min_step, "max_step": max_step})
         }
     };
-    let fw = Firmware::of(policy);
+    let fw = Footprint::of(policy, blob_len);
     json!({
         "format_version": policy.format_version(),
         "blob_bytes": blob_len,
         "firmware": {
-            "controller_ram_bytes": fw.controller_ram,
-            "decide_stack_bound_bytes": fw.stack_bound,
+            "controller_ram_bytes": fw.controller_ram_bytes,
+            "decide_stack_bound_bytes": fw.stack_bytes,
             "full_decision_queries": fw.queries,
             "worst_case_instructions": fw.instructions,
             "worst_case_cycles": fw.cycles,
         },
+        "parts": PARTS.iter().map(|p| json!({
+            "part": p.name,
+            "flash": fw.blob_bytes + FIRMWARE_FLASH_BYTES <= p.flash_bytes,
+            "ram": fw.controller_ram_bytes + fw.stack_bytes <= p.ram_bytes,
+            "decision_seconds": decision_seconds(&fw, p),
+        })).collect::<Vec<_>>(),
         "domain": policy.domain(),
         "controller": controller,
         "gamma": policy.discount(),
@@ -174,36 +182,33 @@ pub fn summary(policy: &Policy<'_>, blob_len: usize) -> String {
         blob_len,
         policy.format_version()
     ));
-    let fw = Firmware::of(policy);
+    let fw = Footprint::of(policy, blob_len);
     s.push_str(&format!(
         "\non a Cortex-M4F: {} bytes of flash for the blob, {} B of RAM for the Controller, at most {} B of stack in decide; a complete decision ({} queries) at most {} instructions and {} cycles (cost model, 2 cycles per instruction)",
-        blob_len, fw.controller_ram, fw.stack_bound, fw.queries, fw.instructions, fw.cycles
+        blob_len, fw.controller_ram_bytes, fw.stack_bytes, fw.queries, fw.instructions, fw.cycles
     ));
+    for p in PARTS {
+        let flash = fw.blob_bytes + FIRMWARE_FLASH_BYTES <= p.flash_bytes;
+        let ram = fw.controller_ram_bytes + fw.stack_bytes <= p.ram_bytes;
+        s.push_str(&format!(
+            "\n{} ({} KiB flash, {} KiB RAM, {} MHz): {}; a complete decision in {:.3} ms",
+            p.name,
+            p.flash_bytes >> 10,
+            p.ram_bytes >> 10,
+            p.clock_hz / 1_000_000,
+            match (flash, ram) {
+                (true, true) => "fits beside 64 KiB of firmware",
+                (false, true) => "the blob and 64 KiB of firmware exceed its flash",
+                (true, false) => "the controller and its stack exceed its RAM",
+                (false, false) => "exceeds its flash and its RAM",
+            },
+            1e3 * decision_seconds(&fw, p)
+        ));
+    }
     s
 }
 
-/// What a firmware engineer needs to budget a policy on a Cortex-M4F.
-struct Firmware {
-    controller_ram: usize,
-    stack_bound: usize,
-    queries: u32,
-    instructions: u32,
-    cycles: u32,
-}
-
-impl Firmware {
-    fn of(policy: &Policy<'_>) -> Firmware {
-        let instructions = Controller::with_cost_model(
-            policy.clone(),
-            bas_runtime::CostModel::CORTEX_M4F_INSTRUCTIONS,
-        );
-        let cycles = Controller::new(policy.clone());
-        Firmware {
-            controller_ram: bas_runtime::CONTROLLER_BYTES_32,
-            stack_bound: bas_runtime::DECIDE_STACK_BOUND_M4F,
-            queries: cycles.full_queries(),
-            instructions: instructions.full_budget(),
-            cycles: cycles.full_budget(),
-        }
-    }
+/// Seconds a complete decision takes on `part`'s clock (cost model).
+fn decision_seconds(fw: &Footprint, part: &Part) -> f64 {
+    f64::from(fw.cycles) / part.clock_hz as f64
 }

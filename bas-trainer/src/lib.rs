@@ -16,6 +16,7 @@ pub mod atomic;
 mod chain;
 pub mod dataset;
 pub mod demo;
+pub mod deploy;
 pub mod diagnose;
 pub mod distill;
 pub mod error;

@@ -153,6 +153,8 @@ pub struct TrainReport {
     pub lspi: Option<LspiReport>,
     /// FQI's report, if FQI ran.
     pub fqi: Option<FqiReport>,
+    /// The listed parts ([`crate::deploy::PARTS`]) the blob fits at `deploy.period`.
+    pub parts: Vec<String>,
 }
 
 impl TrainReport {
@@ -164,6 +166,13 @@ impl TrainReport {
         }
         if let Some(f) = &self.fqi {
             w.extend(f.warnings.iter().cloned());
+        }
+        if self.parts.is_empty() {
+            w.push(
+                "the blob fits none of the listed parts (deploy::PARTS): \
+                 set [deploy] max_blob_bytes and max_cycles to train one that does"
+                    .into(),
+            );
         }
         w
     }
@@ -297,13 +306,28 @@ pub fn train(samples: &Samples, cfg: &TrainConfig, progress: &dyn Progress) -> R
     };
     let blob = spec.to_blob()?;
     // Never written past the budget (fqi-trees grows within it; a linear policy's size
-    // is its architecture's).
-    if let Some(budget) = problem.deploy.max_blob_bytes {
+    // is its architecture's), nor slower than the part's decision allows.
+    if let Some(budget) = problem.deploy.blob_budget() {
         if blob.len() > budget {
             return Err(TrainError::Budget {
                 needed: blob.len(),
                 budget,
                 what: format!("the {} policy as trained", problem.learner.kind()),
+            });
+        }
+    }
+    let footprint = crate::deploy::Footprint::of(&Policy::new_checked(&blob)?, blob.len());
+    report.parts = footprint
+        .parts(problem.deploy.period())
+        .iter()
+        .map(|p| p.name.to_string())
+        .collect();
+    if let Some(budget) = problem.deploy.cycle_budget() {
+        if u64::from(footprint.cycles) > budget {
+            return Err(TrainError::Cycles {
+                needed: footprint.cycles,
+                budget,
+                queries: footprint.queries,
             });
         }
     }

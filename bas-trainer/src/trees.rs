@@ -205,54 +205,172 @@ impl Forest {
     }
 
     /// [`predict`](Self::predict) at `x` with its inputs from `from` on replaced by each
-    /// row of `rows` in turn (`out.len()` rows of `x.len() - from` values), into `out`.
-    /// Bit for bit the same as `predict` row by row, but each tree is walked once: a split
-    /// on a replaced input divides the rows, any other sends them all one way. FQI over a
-    /// grid of actions evaluates every action at each sample state, and most splits are
-    /// on the state.
+    /// row of `grid` in turn, into `out` (one value per row). Bit for bit the same as
+    /// `predict` row by row, at a fraction of the cost: FQI over a grid of actions values
+    /// every action at each sample state, and for a fixed state each tree is piecewise
+    /// constant in the action. Each tree is walked once over boxes of the grid's axes (a
+    /// split on a state input sends the whole box one way, one on a replaced input cuts
+    /// it); the cuts of all trees divide the grid into cells on which every tree is
+    /// constant, and each cell sums its trees' leaves in tree order, as `predict` does,
+    /// so `out` needs one addition per tree and cell rather than per tree and row.
     ///
     /// # Panics
-    /// If `from > x.len()`, `rows.len() != out.len() * (x.len() - from)`, or `x` is shorter
-    /// than a feature index used by the forest.
-    pub fn predict_grid(&self, x: &[f32], from: usize, rows: &[f32], out: &mut [f32]) {
-        let width = x.len() - from;
-        assert_eq!(
-            rows.len(),
-            out.len() * width,
-            "rows must hold out.len() rows"
-        );
-        out.fill(0.0);
-        let mut idx: Vec<u32> = Vec::with_capacity(out.len());
-        for &r in &self.roots {
-            idx.clear();
-            idx.extend(0..out.len() as u32);
-            self.walk_grid(r as usize, x, from, rows, width, &mut idx, out);
+    /// If `x.len() - from` is not the grid's width, `out.len()` is not its number of
+    /// rows, or `x` is shorter than a feature index used by the forest.
+    pub fn predict_grid(
+        &self,
+        x: &[f32],
+        from: usize,
+        grid: &ActionGrid,
+        scratch: &mut GridScratch,
+        out: &mut [f32],
+    ) {
+        assert_eq!(out.len(), grid.len(), "out must hold one value per row");
+        match self.cells(x, from, grid, scratch) {
+            None => self.predict_rows(x, from, grid, out),
+            Some(strides) => {
+                let (s, width) = (scratch, grid.width);
+                for (j, o) in out.iter_mut().enumerate() {
+                    let at = &grid.at[j * width..(j + 1) * width];
+                    let c: usize = (0..width)
+                        .map(|v| {
+                            s.cell_of[grid.axis_start[v] + at[v] as usize] as usize * strides[v]
+                        })
+                        .sum();
+                    *o = s.sums[c];
+                }
+            }
         }
-        let n = self.roots.len().max(1) as f32;
-        out.iter_mut().for_each(|o| *o /= n);
     }
 
-    /// Adds the leaf that each row of `idx` reaches from node `i` to its `out`.
-    #[allow(clippy::too_many_arguments)]
-    fn walk_grid(
+    /// The largest of [`predict_grid`](Self::predict_grid)'s values (`-inf` for no rows),
+    /// without writing them out when the grid is a whole product of its axes (every
+    /// cell then holds a row).
+    ///
+    /// # Panics
+    /// As `predict_grid`.
+    pub fn max_grid(
+        &self,
+        x: &[f32],
+        from: usize,
+        grid: &ActionGrid,
+        scratch: &mut GridScratch,
+    ) -> f32 {
+        if grid.product && self.cells(x, from, grid, scratch).is_some() {
+            return scratch
+                .sums
+                .iter()
+                .copied()
+                .fold(f32::NEG_INFINITY, f32::max);
+        }
+        let mut out = std::mem::take(&mut scratch.out);
+        out.resize(grid.len(), 0.0);
+        self.predict_grid(x, from, grid, scratch, &mut out);
+        let best = out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        scratch.out = out;
+        best
+    }
+
+    /// The work of [`predict_grid`](Self::predict_grid) at `x`: the leaves the trees
+    /// reach over the grid, and the cells their cuts make (`None` when they outnumber
+    /// the rows and the rows are walked instead). For benchmarks.
+    pub fn grid_work(
+        &self,
+        x: &[f32],
+        from: usize,
+        grid: &ActionGrid,
+        scratch: &mut GridScratch,
+    ) -> (usize, Option<usize>) {
+        let cells = self
+            .cells(x, from, grid, scratch)
+            .map(|_| scratch.sums.len());
+        (scratch.values.len(), cells)
+    }
+
+    /// The forest's mean over the cells that its cuts at `x` make of `grid`, into
+    /// `scratch.sums` (and each axis value's cell into `scratch.cell_of`); the cells'
+    /// strides, or `None` when the cells outnumber the rows.
+    fn cells(
+        &self,
+        x: &[f32],
+        from: usize,
+        grid: &ActionGrid,
+        s: &mut GridScratch,
+    ) -> Option<[usize; MAX_GRID_WIDTH]> {
+        let width = grid.width;
+        assert_eq!(x.len() - from, width, "the grid replaces x[from..]");
+        s.sums.clear();
+        if grid.is_empty() {
+            return Some([0; MAX_GRID_WIDTH]);
+        }
+        s.boxes.clear();
+        s.values.clear();
+        s.ends.clear();
+        s.cut.clear();
+        s.cut.resize(grid.axis_start[width], false);
+        let mut whole = [(0u32, 0u32); MAX_GRID_WIDTH];
+        for (v, b) in whole.iter_mut().enumerate().take(width) {
+            *b = (0, grid.axis_len(v) as u32);
+        }
+        for &r in &self.roots {
+            self.walk_box(r as usize, x, from, grid, whole, s);
+            s.ends.push(s.values.len());
+        }
+        // Cell of each axis value: how many cuts lie at or below it.
+        s.cell_of.clear();
+        let mut counts = [0usize; MAX_GRID_WIDTH];
+        for (v, count) in counts.iter_mut().enumerate().take(width) {
+            let mut c = 0u32;
+            for &cut in &s.cut[grid.axis_start[v]..grid.axis_start[v + 1]] {
+                c += u32::from(cut);
+                s.cell_of.push(c);
+            }
+            *count = c as usize + 1;
+        }
+        let mut strides = [0usize; MAX_GRID_WIDTH];
+        let mut cells = 1usize;
+        for v in (0..width).rev() {
+            strides[v] = cells;
+            cells = cells.saturating_mul(counts[v]);
+        }
+        if cells > grid.len() {
+            // Cuts that fall between few rows each (rows that are no product grid): the
+            // rows themselves are fewer than the cells.
+            return None;
+        }
+        s.sums.resize(cells, 0.0);
+        let mut leaf = 0;
+        for &end in &s.ends {
+            for l in leaf..end {
+                let b = &s.boxes[l * width..(l + 1) * width];
+                add_box(&mut s.sums, b, &s.cell_of, grid, &strides, s.values[l]);
+            }
+            leaf = end;
+        }
+        let n = self.roots.len().max(1) as f32;
+        s.sums.iter_mut().for_each(|v| *v /= n);
+        Some(strides)
+    }
+
+    /// The leaves tree node `i` reaches over the box `bx` of axis-index ranges, appended
+    /// to `s` with the cuts they make.
+    fn walk_box(
         &self,
         mut i: usize,
         x: &[f32],
         from: usize,
-        rows: &[f32],
-        width: usize,
-        mut idx: &mut [u32],
-        out: &mut [f32],
+        grid: &ActionGrid,
+        mut bx: [(u32, u32); MAX_GRID_WIDTH],
+        s: &mut GridScratch,
     ) {
         loop {
             let node = self.nodes[i];
-            let f = node.feature as usize;
             if node.feature == LEAF {
-                for &j in idx.iter() {
-                    out[j as usize] += node.value;
-                }
+                s.boxes.extend_from_slice(&bx[..grid.width]);
+                s.values.push(node.value);
                 return;
             }
+            let f = node.feature as usize;
             if f < from {
                 i = if x[f] < node.value {
                     i + 1
@@ -261,25 +379,33 @@ impl Forest {
                 };
                 continue;
             }
-            // Partition: the rows going left first, then those going right.
-            let mut mid = 0;
-            for k in 0..idx.len() {
-                if rows[idx[k] as usize * width + f - from] < node.value {
-                    idx.swap(k, mid);
-                    mid += 1;
-                }
+            let v = f - from;
+            // Axis values below the threshold go left: the first `k` of the sorted axis.
+            let k = grid.axis(v).partition_point(|&u| u < node.value) as u32;
+            let (lo, hi) = bx[v];
+            if k <= lo {
+                i = node.right as usize;
+            } else if k >= hi {
+                i += 1;
+            } else {
+                s.cut[grid.axis_start[v] + k as usize] = true;
+                bx[v] = (lo, k);
+                self.walk_box(i + 1, x, from, grid, bx, s);
+                bx[v] = (k, hi);
+                i = node.right as usize;
             }
-            let (left, right) = std::mem::take(&mut idx).split_at_mut(mid);
-            if !left.is_empty() {
-                self.walk_grid(i + 1, x, from, rows, width, left, out);
-            }
-            if right.is_empty() {
-                return;
-            }
-            // The right side goes on in this loop: the recursion is only as deep as the
-            // splits on replaced inputs.
-            idx = right;
-            i = node.right as usize;
+        }
+    }
+
+    /// `predict` row by row over the grid's rows (the fallback of [`predict_grid`](Self::predict_grid)).
+    fn predict_rows(&self, x: &[f32], from: usize, grid: &ActionGrid, out: &mut [f32]) {
+        let mut z = x.to_vec();
+        for (o, row) in out
+            .iter_mut()
+            .zip(grid.rows.chunks_exact(grid.width.max(1)))
+        {
+            z[from..].copy_from_slice(row);
+            *o = self.predict(&z);
         }
     }
 
@@ -332,6 +458,154 @@ impl Forest {
             .get(t + 1)
             .map_or(self.nodes.len(), |&r| r as usize);
         start..end
+    }
+}
+
+/// Most replaced inputs (action variables) a [`ActionGrid`] holds.
+pub const MAX_GRID_WIDTH: usize = 8;
+
+/// Rows of replaced inputs that [`Forest::predict_grid`] values a forest at, prepared
+/// once: each column's distinct values, sorted, and each row's place among them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActionGrid {
+    width: usize,
+    rows: Vec<f32>,
+    /// Every column's distinct values, sorted, one column after the other.
+    axes: Vec<f32>,
+    /// Column `v`'s values are `axes[axis_start[v]..axis_start[v + 1]]`.
+    axis_start: Vec<usize>,
+    /// Row `j`'s index among column `v`'s values at `at[j * width + v]`.
+    at: Vec<u32>,
+    /// Whether every combination of the axes' values is a row.
+    product: bool,
+}
+
+impl ActionGrid {
+    /// The grid of `rows.len() / width` row-major rows of `width` values.
+    ///
+    /// # Panics
+    /// If `width` exceeds [`MAX_GRID_WIDTH`], `rows.len()` is not a multiple of `width`
+    /// (or `width` is 0 with rows), or a value is NaN.
+    pub fn new(width: usize, rows: &[f32]) -> Self {
+        assert!(
+            width <= MAX_GRID_WIDTH,
+            "at most {MAX_GRID_WIDTH} replaced inputs"
+        );
+        assert!(
+            if width == 0 {
+                rows.is_empty()
+            } else {
+                rows.len().is_multiple_of(width)
+            },
+            "rows must hold whole rows of width values"
+        );
+        assert!(rows.iter().all(|v| !v.is_nan()), "a grid value is NaN");
+        let m = rows.len().checked_div(width).unwrap_or(0);
+        let (mut axes, mut axis_start, mut at) = (Vec::new(), vec![0], vec![0u32; rows.len()]);
+        for v in 0..width {
+            let mut col: Vec<f32> = (0..m).map(|j| rows[j * width + v]).collect();
+            col.sort_by(f32::total_cmp);
+            col.dedup_by(|a, b| a.to_bits() == b.to_bits());
+            for j in 0..m {
+                let x = rows[j * width + v];
+                at[j * width + v] = col.partition_point(|u| u.total_cmp(&x).is_lt()) as u32;
+            }
+            axes.extend_from_slice(&col);
+            axis_start.push(axes.len());
+        }
+        let combinations = (0..width).try_fold(1usize, |c, v| {
+            c.checked_mul(axis_start[v + 1] - axis_start[v])
+        });
+        let mut seen: Vec<&[u32]> = at.chunks_exact(width.max(1)).collect();
+        seen.sort_unstable();
+        seen.dedup();
+        let product = width > 0 && combinations == Some(seen.len());
+        ActionGrid {
+            width,
+            rows: rows.to_vec(),
+            axes,
+            axis_start,
+            at,
+            product,
+        }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.rows.len().checked_div(self.width).unwrap_or(0)
+    }
+
+    /// Whether the grid has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The rows, row-major.
+    pub fn rows(&self) -> &[f32] {
+        &self.rows
+    }
+
+    fn axis(&self, v: usize) -> &[f32] {
+        &self.axes[self.axis_start[v]..self.axis_start[v + 1]]
+    }
+
+    fn axis_len(&self, v: usize) -> usize {
+        self.axis_start[v + 1] - self.axis_start[v]
+    }
+}
+
+/// Reusable buffers of [`Forest::predict_grid`]: one per thread.
+#[derive(Clone, Debug, Default)]
+pub struct GridScratch {
+    /// Each reached leaf's box, `width` axis-index ranges after another.
+    boxes: Vec<(u32, u32)>,
+    values: Vec<f32>,
+    /// Where each tree's leaves end in `values`.
+    ends: Vec<usize>,
+    /// Whether a cut lies below each axis value (indexed as `ActionGrid::axes`).
+    cut: Vec<bool>,
+    cell_of: Vec<u32>,
+    sums: Vec<f32>,
+    /// `max_grid`'s values when the grid is no product.
+    out: Vec<f32>,
+}
+
+/// Adds `value` to every cell of `sums` inside the box `b` (the last axis contiguous).
+fn add_box(
+    sums: &mut [f32],
+    b: &[(u32, u32)],
+    cell_of: &[u32],
+    grid: &ActionGrid,
+    strides: &[usize; MAX_GRID_WIDTH],
+    value: f32,
+) {
+    let w = b.len();
+    let (mut lo, mut hi) = ([0usize; MAX_GRID_WIDTH], [0usize; MAX_GRID_WIDTH]);
+    for v in 0..w {
+        let start = grid.axis_start[v];
+        lo[v] = cell_of[start + b[v].0 as usize] as usize;
+        hi[v] = cell_of[start + b[v].1 as usize - 1] as usize;
+    }
+    let last = w - 1;
+    let mut idx = lo;
+    loop {
+        let base: usize = (0..last).map(|v| idx[v] * strides[v]).sum();
+        for c in &mut sums[base + lo[last]..=base + hi[last]] {
+            *c += value;
+        }
+        // The next combination of the outer axes, odometer-wise.
+        let mut v = last;
+        loop {
+            if v == 0 {
+                return;
+            }
+            v -= 1;
+            if idx[v] < hi[v] {
+                idx[v] += 1;
+                break;
+            }
+            idx[v] = lo[v];
+        }
     }
 }
 
@@ -557,9 +831,9 @@ pub fn fit_coded(
 
     let trees: Vec<(Vec<Node>, Vec<u16>)> = (0..params.n_trees)
         .into_par_iter()
-        .map_init(
-            || Workspace::new(n, d),
-            |ws, t| {
+        .map(|t| {
+            WORKSPACE.with_borrow_mut(|ws| {
+                let ws = ws.fit(n, d);
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
                 rng.set_stream(t as u64);
                 match d {
@@ -571,8 +845,8 @@ pub fn fit_coded(
                     6 => build_tree::<6>(&data, ws, &mut rng),
                     _ => build_tree::<0>(&data, ws, &mut rng),
                 }
-            },
-        )
+            })
+        })
         .collect();
 
     let total: usize = trees.iter().map(|t| t.0.len()).sum();
@@ -681,6 +955,33 @@ impl Workspace {
             stack: Vec::new(),
         }
     }
+}
+
+/// A thread's workspace, kept between fits: FQI fits a forest of the same shape every
+/// iteration, and allocating (and the kernel zeroing) two copies of the data per tree
+/// cost about a tenth of a distilled bicycle training. Every tree overwrites what it
+/// reads (`build_tree` copies the data in; a node reads only slots its parent wrote).
+#[derive(Default)]
+struct Kept(Option<Workspace>);
+
+impl Kept {
+    /// The workspace for `n` samples of `d` features, made anew when the shape changes.
+    fn fit(&mut self, n: usize, d: usize) -> &mut Workspace {
+        let fits = self
+            .0
+            .as_ref()
+            .is_some_and(|w| w.slots.len() == n && w.feats.len() == d);
+        if !fits {
+            // Drop the old one first: two of the largest alive at once is what to avoid.
+            self.0 = None;
+            self.0 = Some(Workspace::new(n, d));
+        }
+        self.0.get_or_insert_with(|| Workspace::new(n, d))
+    }
+}
+
+thread_local! {
+    static WORKSPACE: std::cell::RefCell<Kept> = std::cell::RefCell::new(Kept::default());
 }
 
 /// A pending node: samples `start..end` of buffer `buf`; `parent` is the split whose `right`
@@ -1420,10 +1721,35 @@ mod test {
         }
     }
 
+    /// `predict_grid` and `max_grid` give `predict`'s bits at every row of `rows` (width
+    /// `d - from`) from each of `states` (rows of `d`).
+    fn grid_is_predict(forest: &Forest, d: usize, from: usize, rows: &[f32], states: &[f32]) {
+        let grid = ActionGrid::new(d - from, rows);
+        let mut out = vec![f32::NAN; grid.len()];
+        let mut scratch = GridScratch::default();
+        for z in states.chunks(d) {
+            forest.predict_grid(z, from, &grid, &mut scratch, &mut out);
+            let mut best = f32::NEG_INFINITY;
+            for (j, row) in rows.chunks(d - from).enumerate() {
+                let mut whole = z.to_vec();
+                whole[from..].copy_from_slice(row);
+                assert_eq!(
+                    out[j].to_bits(),
+                    forest.predict(&whole).to_bits(),
+                    "row {j}"
+                );
+                best = best.max(out[j]);
+            }
+            let max = forest.max_grid(z, from, &grid, &mut scratch);
+            assert_eq!(max.to_bits(), best.to_bits());
+        }
+    }
+
     #[test]
     fn predict_grid_is_predict_row_by_row() {
         // Inputs 2 and 3 are the replaced ones; the target depends on them and on the
-        // others, so the trees split on both kinds.
+        // others, so the trees split on both kinds. Rows at random (no product grid: the
+        // rows are walked) and on the fitted thresholds, where `<` decides.
         let (n, d) = (600, 4);
         let x = random_data(n, d, 21);
         let y: Vec<f64> = x
@@ -1431,9 +1757,7 @@ mod test {
             .map(|r| f64::from(r[0] + r[1] * r[2] - (r[3] * 3.0).sin()))
             .collect();
         let forest = fit(&x, d, &y, &params(7, 2), 5).unwrap();
-        let rows = random_data(65, 2, 22);
-        // Rows on the fitted thresholds too, where `<` decides.
-        let mut rows = rows;
+        let mut rows = random_data(65, 2, 22);
         for node in forest
             .nodes
             .iter()
@@ -1441,24 +1765,67 @@ mod test {
         {
             rows.extend([node.value, node.value]);
         }
-        let m = rows.len() / 2;
-        let mut out = vec![f32::NAN; m];
-        for z in x.chunks(d).take(40) {
-            forest.predict_grid(z, 2, &rows, &mut out);
-            for (j, row) in rows.chunks(2).enumerate() {
-                let whole = [z[0], z[1], row[0], row[1]];
-                assert_eq!(
-                    out[j].to_bits(),
-                    forest.predict(&whole).to_bits(),
-                    "row {j}"
-                );
+        grid_is_predict(&forest, d, 2, &rows, &x[..40 * d]);
+        // No rows, and every input replaced.
+        let mut scratch = GridScratch::default();
+        forest.predict_grid(&x[..d], 2, &ActionGrid::new(2, &[]), &mut scratch, &mut []);
+        grid_is_predict(&forest, d, 0, &x[d..2 * d], &x[..d]);
+    }
+
+    #[test]
+    fn predict_grid_on_a_product_grid_is_predict_row_by_row() {
+        // A product grid over the two replaced inputs, with axis values on the fitted
+        // thresholds and its rows in a scrambled order: the cells, not the rows, are
+        // summed; the same grid less a row is no product, and `max_grid` takes the rows.
+        let (n, d) = (2000, 4);
+        let x = random_data(n, d, 31);
+        let y: Vec<f64> = x
+            .chunks(d)
+            .map(|r| f64::from(r[0] * r[2] + (4.0 * r[3]).sin() * r[1] + r[2] * r[3]))
+            .collect();
+        let forest = fit(&x, d, &y, &params(9, 2), 6).unwrap();
+        let mut axis: Vec<Vec<f32>> = (0..2)
+            .map(|v| {
+                (0..12)
+                    .map(|i| -1.0 + i as f32 / 5.5 + 0.01 * v as f32)
+                    .collect()
+            })
+            .collect();
+        for node in forest
+            .nodes
+            .iter()
+            .filter(|n| !n.is_leaf() && n.feature >= 2)
+        {
+            if axis[node.feature as usize - 2].len() < 20 {
+                axis[node.feature as usize - 2].push(node.value);
             }
         }
-        // No rows, and every input replaced.
-        forest.predict_grid(&x[..d], 2, &[], &mut []);
-        let mut one = [0f32];
-        forest.predict_grid(&x[..d], 0, &x[d..2 * d], &mut one);
-        assert_eq!(one[0].to_bits(), forest.predict(&x[d..2 * d]).to_bits());
+        let mut rows = Vec::new();
+        for (i, &a) in axis[0].iter().enumerate() {
+            for j in 0..axis[1].len() {
+                let j = if i % 2 == 1 { axis[1].len() - 1 - j } else { j };
+                rows.extend([a, axis[1][j]]);
+            }
+        }
+        assert!(ActionGrid::new(2, &rows).product && !ActionGrid::new(2, &rows[2..]).product);
+        let mut scratch = GridScratch::default();
+        let (_, cells) = forest.grid_work(&x[..d], 2, &ActionGrid::new(2, &rows), &mut scratch);
+        assert!(cells.is_some_and(|c| c < rows.len() / 2), "{cells:?}");
+        grid_is_predict(&forest, d, 2, &rows, &x[..60 * d]);
+        grid_is_predict(&forest, d, 2, &rows[2..], &x[..60 * d]);
+        // One replaced input, as the car's and the swing-up's grids.
+        let x3: Vec<f32> = x.chunks(d).flat_map(|r| r[..3].to_vec()).collect();
+        let forest = fit(&x3, 3, &y, &params(9, 2), 7).unwrap();
+        let mut rows: Vec<f32> = (0..40).map(|i| 1.0 - i as f32 / 20.0).collect();
+        rows.extend(
+            forest
+                .nodes
+                .iter()
+                .filter(|n| !n.is_leaf() && n.feature == 2)
+                .map(|n| n.value)
+                .take(30),
+        );
+        grid_is_predict(&forest, 3, 2, &rows, &x3[..60 * 3]);
     }
 
     /// Every tree of `forest` leads `row` to a leaf of value `t` (the mean over trees

@@ -6,9 +6,10 @@
 use bas_runtime::basis::LeafCode;
 use bas_runtime::trainer_support::PolicyValues;
 use bas_runtime::{BasisSpec, Policy};
+use bas_trainer::deploy::{DEFAULT_BLOB_BYTES, DEFAULT_CYCLES};
 use bas_trainer::fqi::{export_compact_trees, tree_blob_bytes};
 use bas_trainer::presets::ControllerChoice;
-use bas_trainer::problem::{Architecture, Deploy, Problem, TreeEncoding};
+use bas_trainer::problem::{Architecture, Deploy, Limit, Problem, TreeEncoding};
 use bas_trainer::progress::Silent;
 use bas_trainer::samples::collect;
 use bas_trainer::trees::{fit, fit_coded, Coding, ExtraTreesParams};
@@ -200,8 +201,9 @@ fn a_leaf_cap_grows_trees_best_first_to_exactly_that_size() {
 fn the_budget_is_honoured_and_the_trees_use_it() {
     let (mut cfg, samples) = car(4, 6, 12);
     cfg.problem.deploy = Deploy {
-        max_blob_bytes: None,
+        max_blob_bytes: Some(Limit::Unbounded),
         tree_encoding: Some(TreeEncoding::Compact),
+        ..Deploy::default()
     };
     let free = train(&samples, &cfg, &Silent).unwrap();
     let budget = 6000;
@@ -210,7 +212,7 @@ fn the_budget_is_honoured_and_the_trees_use_it() {
         "{} bytes unbounded",
         free.blob.len()
     );
-    cfg.problem.deploy.max_blob_bytes = Some(budget);
+    cfg.problem.deploy.max_blob_bytes = Some(Limit::At(budget as u64));
     let bounded = train(&samples, &cfg, &Silent).unwrap();
     assert!(bounded.blob.len() <= budget, "{}", bounded.blob.len());
     // Close to it: the cap is the most leaves that fit.
@@ -244,7 +246,7 @@ fn distilled_blocks_keep_the_budget() {
     if let bas_trainer::Learner::FqiTrees(c) = &mut cfg.problem.learner {
         c.distill = true;
     }
-    cfg.problem.deploy.max_blob_bytes = Some(6000);
+    cfg.problem.deploy.max_blob_bytes = Some(Limit::At(6000));
     let bounded = train(&samples, &cfg, &Silent).unwrap();
     assert!(bounded.blob.len() <= 6000, "{}", bounded.blob.len());
     assert!(bounded.blob.len() > 6000 * 9 / 10, "{}", bounded.blob.len());
@@ -261,7 +263,7 @@ fn distilled_blocks_keep_the_budget() {
 #[test]
 fn a_budget_too_small_is_refused_with_both_numbers() {
     let (mut cfg, samples) = car(50, 6, 2);
-    cfg.problem.deploy.max_blob_bytes = Some(1000);
+    cfg.problem.deploy.max_blob_bytes = Some(Limit::At(1000));
     let err = train(&samples, &cfg, &Silent).unwrap_err();
     let TrainError::Budget { needed, budget, .. } = err else {
         panic!("{err}");
@@ -283,7 +285,7 @@ fn a_budget_too_small_is_refused_with_both_numbers() {
     // A linear policy over its budget is refused the same way, never truncated.
     let mut lspi =
         TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
-    lspi.problem.deploy.max_blob_bytes = Some(100);
+    lspi.problem.deploy.max_blob_bytes = Some(Limit::At(100));
     let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
     let s = collect(plant.as_ref(), 20, &lspi.action_set().unwrap(), 1);
     let err = train(&s, &lspi, &Silent).unwrap_err().to_string();
@@ -295,31 +297,92 @@ fn a_budget_too_small_is_refused_with_both_numbers() {
 
 #[test]
 fn the_deploy_section_loads_and_is_checked() {
-    let base = std::fs::read_to_string(concat!(
+    let paper = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/specs/car-on-hill.toml"
     ))
     .unwrap();
-    let p = Problem::from_toml(&base, "car.toml").unwrap();
-    assert_eq!(p.deploy, Deploy::default());
+    // The paper's spec opts out of every limit, and is stored as it always was.
+    let p = Problem::from_toml(&paper, "car.toml").unwrap();
+    assert_eq!(
+        (p.deploy.blob_budget(), p.deploy.cycle_budget()),
+        (None, None)
+    );
     assert_eq!(p.deploy.tree_encoding(), TreeEncoding::Wide);
+    // Without [deploy]: the default part's budget, compact trees.
+    let base = &paper[..paper.find("\n[deploy]").unwrap()];
+    let p = Problem::from_toml(base, "car.toml").unwrap();
+    assert_eq!(p.deploy, Deploy::default());
+    assert_eq!(p.deploy.blob_budget(), Some(DEFAULT_BLOB_BYTES));
+    assert_eq!(p.deploy.cycle_budget(), Some(DEFAULT_CYCLES));
+    assert_eq!(p.deploy.tree_encoding(), TreeEncoding::Compact);
     let with = format!("{base}\n[deploy]\nmax_blob_bytes = 65536\n");
     let p = Problem::from_toml(&with, "car.toml").unwrap();
-    assert_eq!(p.deploy.max_blob_bytes, Some(65536));
+    assert_eq!(p.deploy.max_blob_bytes, Some(Limit::At(65536)));
     assert_eq!(p.deploy.tree_encoding(), TreeEncoding::Compact);
     assert_eq!(Problem::from_toml(&p.to_toml(), "again.toml").unwrap(), p);
-    let bad = format!("{base}\n[deploy]\nmax_blob_byte = 65536\n");
-    assert!(Problem::from_toml(&bad, "car.toml").is_err());
-    let zero = format!("{base}\n[deploy]\nmax_blob_bytes = 0\n");
-    let e = Problem::from_toml(&zero, "car.toml")
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("deploy.max_blob_bytes"), "{e}");
+    // A part: its flash less the firmware's share, its clock over the period.
+    let part = format!("{base}\n[deploy]\npart = \"nrf52840\"\nperiod = 0.01\n");
+    let p = Problem::from_toml(&part, "car.toml").unwrap();
+    assert_eq!(p.deploy.blob_budget(), Some((1 << 20) - (64 << 10)));
+    assert_eq!(p.deploy.cycle_budget(), Some(640_000));
+    assert_eq!(Problem::from_toml(&p.to_toml(), "again.toml").unwrap(), p);
+    let unbounded = format!("{base}\n[deploy]\nmax_blob_bytes = \"unbounded\"\n");
+    let p = Problem::from_toml(&unbounded, "car.toml").unwrap();
+    assert_eq!(p.deploy.blob_budget(), None);
+    assert_eq!(Problem::from_toml(&p.to_toml(), "again.toml").unwrap(), p);
+    for (bad, key) in [
+        ("max_blob_byte = 65536", "max_blob_byte"),
+        ("max_blob_bytes = 0", "deploy.max_blob_bytes"),
+        ("max_blob_bytes = \"lots\"", "unbounded"),
+        ("max_cycles = 0", "deploy.max_cycles"),
+        ("part = \"z80\"", "deploy.part"),
+        ("period = -1.0", "deploy.period"),
+        ("clock_hz = 0", "deploy.clock_hz"),
+    ] {
+        let text = format!("{base}\n[deploy]\n{bad}\n");
+        let e = Problem::from_toml(&text, "car.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(key) && !e.contains('\n'), "{bad}: {e}");
+    }
     let pend = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/specs/pendulum.toml"))
         .unwrap();
+    let pend = &pend[..pend.find("\n[deploy]").unwrap()];
     let rbf = format!("{pend}\n[deploy]\ntree_encoding = \"compact\"\n");
     let e = Problem::from_toml(&rbf, "pendulum.toml")
         .unwrap_err()
         .to_string();
     assert!(e.contains("deploy.tree_encoding"), "{e}");
+}
+
+#[test]
+fn a_cycle_budget_too_small_is_refused_with_both_numbers() {
+    let mut cfg =
+        TrainConfig::paper(Domain::Pendulum, LearnerKind::Lspi, ControllerChoice::Bas).unwrap();
+    let plant = build(Domain::Pendulum, &PlantConfig::default()).unwrap();
+    let s = collect(plant.as_ref(), 20, &cfg.action_set().unwrap(), 1);
+    // The default target holds the paper's pendulum, and says which parts it fits.
+    let fits = train(&s, &cfg, &Silent).unwrap();
+    assert!(fits.report.parts.contains(&"stm32f407".to_string()));
+    assert!(
+        fits.report.warnings().is_empty(),
+        "{:?}",
+        fits.report.warnings()
+    );
+    cfg.problem.deploy.max_cycles = Some(Limit::At(1000));
+    let err = train(&s, &cfg, &Silent).unwrap_err();
+    let TrainError::Cycles { needed, budget, .. } = err else {
+        panic!("{err}");
+    };
+    assert_eq!(budget, 1000);
+    let policy = Policy::new_checked(&fits.blob).unwrap();
+    let model = bas_trainer::deploy::Footprint::of(&policy, fits.blob.len());
+    assert_eq!(needed, model.cycles);
+    let msg = err.to_string();
+    assert!(
+        msg.starts_with("deploy.max_cycles = 1000:")
+            && msg.contains(&format!("needs {needed} cycles")),
+        "{msg}"
+    );
 }

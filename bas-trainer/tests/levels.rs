@@ -32,6 +32,10 @@ trees = 4
 [learner]
 kind = "fqi-trees"
 iterations = 1
+
+# The 12-byte trees, whose leaves are the targets' f32: the tests compare values to 1e-4.
+[deploy]
+max_blob_bytes = "unbounded"
 "#;
 
 /// Every grid action at three states, twice over.

@@ -6,7 +6,7 @@
 //! resolve the torque's effect from these samples at that resolution, whatever the search.
 
 use bas_trainer::samples::Samples;
-use bas_trainer::trees::{fit, ExtraTreesParams, Forest};
+use bas_trainer::trees::{fit, ActionGrid, ExtraTreesParams, Forest, GridScratch};
 use rayon::prelude::*;
 
 use super::plant;
@@ -25,7 +25,14 @@ fn inputs(s: &[f64], u: f64) -> [f32; 4] {
 fn best(forest: &Forest, s: &[f64], grid: &[f64]) -> (f64, f32) {
     let rows: Vec<f32> = grid.iter().map(|&u| inputs(s, u)[3]).collect();
     let mut q = vec![0f32; grid.len()];
-    forest.predict_grid(&inputs(s, 0.0), 3, &rows, &mut q);
+    let prepared = ActionGrid::new(1, &rows);
+    forest.predict_grid(
+        &inputs(s, 0.0),
+        3,
+        &prepared,
+        &mut GridScratch::default(),
+        &mut q,
+    );
     grid.iter().zip(q).fold(
         (0.0, f32::NEG_INFINITY),
         |b, (&u, v)| if v > b.1 { (u, v) } else { b },

@@ -64,20 +64,84 @@ pub struct Problem {
     pub deploy: Deploy,
 }
 
-/// The target the blob is written for: `[deploy]` in a spec, every key optional.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// The target the blob is written for: `[deploy]` in a spec, every key optional. Without
+/// it a policy must fit [`crate::deploy::DEFAULT_BLOB_BYTES`] and decide within
+/// [`crate::deploy::DEFAULT_CYCLES`] (an STM32F407 every millisecond); a spec opts out with
+/// `max_blob_bytes = "unbounded"` and `max_cycles = "unbounded"`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Deploy {
-    /// Largest blob training may write, in bytes (flash set aside for the policy).
-    /// `fqi-trees` grows its trees within it (a leaf cap per tree, from the bytes a
-    /// leaf costs); any learner fails, saying by how much, rather than write more.
+    /// A listed part ([`crate::deploy::PARTS`]): its flash (less
+    /// [`crate::deploy::FIRMWARE_FLASH_BYTES`] for the firmware) is the blob's budget and
+    /// its clock the cycles', unless the keys below say otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub max_blob_bytes: Option<usize>,
+    pub part: Option<String>,
+    /// Largest blob training may write, in bytes (flash set aside for the policy), or
+    /// `"unbounded"`. `fqi-trees` grows its trees within it (a leaf cap per tree, from the
+    /// bytes a leaf costs); any learner fails, saying by how much, rather than write more.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_blob_bytes: Option<Limit>,
+    /// Core clock in Hz (default: the part's, or 168 MHz).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock_hz: Option<u64>,
+    /// Seconds between decisions (default 0.001): with the clock, the cycle budget.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period: Option<f64>,
+    /// Most cycles a complete decision may take on the Cortex-M4F cost model, or
+    /// `"unbounded"` (default: `clock_hz x period`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_cycles: Option<Limit>,
     /// How a trees architecture is stored: `compact` (format 2: about 3.5 bytes a
-    /// node) or `wide` (format 1: 12). Default: `compact` with `max_blob_bytes`, else
-    /// `wide`, so that a spec without `[deploy]` trains the blob it always did.
+    /// node) or `wide` (format 1: 12). Default: `compact` under a blob budget, `wide` when
+    /// it is unbounded.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tree_encoding: Option<TreeEncoding>,
+}
+
+/// A `[deploy]` limit: a number, or `"unbounded"`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Limit {
+    /// At most this many.
+    At(u64),
+    /// No limit.
+    Unbounded,
+}
+
+impl Serialize for Limit {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Limit::At(n) => s.serialize_u64(*n),
+            Limit::Unbounded => s.serialize_str("unbounded"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Limit {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = Limit;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a positive integer or \"unbounded\"")
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Limit, E> {
+                Ok(Limit::At(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Limit, E> {
+                u64::try_from(v)
+                    .map(Limit::At)
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(v), &self))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Limit, E> {
+                if v == "unbounded" {
+                    Ok(Limit::Unbounded)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 impl Deploy {
@@ -85,14 +149,95 @@ impl Deploy {
         *self == Deploy::default()
     }
 
+    /// The part named, if any (checked by [`Problem::check`]).
+    pub fn part(&self) -> Option<&'static crate::deploy::Part> {
+        self.part.as_deref().and_then(crate::deploy::part)
+    }
+
+    /// The largest blob training may write; `None` when unbounded.
+    pub fn blob_budget(&self) -> Option<usize> {
+        match self.max_blob_bytes {
+            Some(Limit::Unbounded) => None,
+            Some(Limit::At(n)) => Some(usize::try_from(n).unwrap_or(usize::MAX)),
+            None => Some(self.part().map_or(crate::deploy::DEFAULT_BLOB_BYTES, |p| {
+                p.flash_bytes - crate::deploy::FIRMWARE_FLASH_BYTES
+            })),
+        }
+    }
+
+    /// Seconds between decisions.
+    pub fn period(&self) -> f64 {
+        self.period.unwrap_or(crate::deploy::DEFAULT_PERIOD_S)
+    }
+
+    /// The most cycles a complete decision may take; `None` when unbounded.
+    pub fn cycle_budget(&self) -> Option<u64> {
+        match self.max_cycles {
+            Some(Limit::Unbounded) => None,
+            Some(Limit::At(n)) => Some(n),
+            None => {
+                let clock = self
+                    .clock_hz
+                    .or(self.part().map(|p| p.clock_hz))
+                    .unwrap_or(crate::deploy::DEFAULT_CLOCK_HZ);
+                Some((clock as f64 * self.period()).floor() as u64)
+            }
+        }
+    }
+
     /// The tree encoding these settings choose.
     pub fn tree_encoding(&self) -> TreeEncoding {
         self.tree_encoding
-            .unwrap_or(if self.max_blob_bytes.is_some() {
+            .unwrap_or(if self.blob_budget().is_some() {
                 TreeEncoding::Compact
             } else {
                 TreeEncoding::Wide
             })
+    }
+
+    /// The settings' own checks; the error names the key.
+    fn check(&self) -> Result<(), SettingError> {
+        if let Some(name) = &self.part {
+            if self.part().is_none() {
+                let names: Vec<&str> = crate::deploy::PARTS.iter().map(|p| p.name).collect();
+                return Err(SettingError::new(
+                    "deploy.part",
+                    name,
+                    format!("one of {}", names.join(", ")),
+                ));
+            }
+        }
+        if self.max_blob_bytes == Some(Limit::At(0)) {
+            return Err(SettingError::new(
+                "deploy.max_blob_bytes",
+                0,
+                "a positive number of bytes or \"unbounded\"",
+            ));
+        }
+        if self.max_cycles == Some(Limit::At(0)) {
+            return Err(SettingError::new(
+                "deploy.max_cycles",
+                0,
+                "a positive number of cycles or \"unbounded\"",
+            ));
+        }
+        if self.clock_hz == Some(0) {
+            return Err(SettingError::new(
+                "deploy.clock_hz",
+                0,
+                "a positive clock in Hz",
+            ));
+        }
+        if let Some(p) = self.period {
+            if !(p.is_finite() && p > 0.0) {
+                return Err(SettingError::new(
+                    "deploy.period",
+                    p,
+                    "a positive number of seconds",
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -523,13 +668,7 @@ impl Problem {
         self.check_variables()?;
         self.learner.check()?;
         self.check_architecture()?;
-        if self.deploy.max_blob_bytes == Some(0) {
-            return Err(SettingError::new(
-                "deploy.max_blob_bytes",
-                0,
-                "a positive number of bytes",
-            ));
-        }
+        self.deploy.check()?;
         if let (Some(e), false) = (
             self.deploy.tree_encoding,
             matches!(self.architecture, Architecture::Trees { .. }),

@@ -447,7 +447,7 @@ fn train_config(a: &TrainArgs) -> Result<(TrainConfig, Option<Box<dyn Plant>>)> 
         }
     }
     if let Some(b) = a.max_blob_bytes {
-        problem.deploy.max_blob_bytes = Some(b);
+        problem.deploy.max_blob_bytes = Some(bas_trainer::problem::Limit::At(b as u64));
     }
     // Flags name themselves; settings left as the spec gave them name the spec's key.
     problem.check().map_err(|e| {
