@@ -1,6 +1,7 @@
 //! The runtime's errors, one type per operation: [`LoadError`] for checking a blob
 //! (`Policy::new_checked`, and the writer, which refuses what the loader would) and
-//! [`DecideError`] for `Controller::decide`.
+//! [`DecideError`] for `Controller::decide`, and [`CalibrationError`] for restoring a
+//! controller's calibration (`Controller::set_query_costs`).
 //!
 //! Both are unit-variant enums, like postcard's: `Copy`, one byte, no allocation, and a
 //! [`Display`](fmt::Display) text of one line that names the problem for a person.
@@ -129,6 +130,29 @@ impl fmt::Display for DecideError {
 }
 
 impl core::error::Error for DecideError {}
+
+/// Why `Controller::set_query_costs` refused a saved calibration (the controller keeps
+/// what it had).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum CalibrationError {
+    /// The query costs cannot be measurements: `min` above `max`, or one of them 0
+    /// without the other.
+    Inconsistent,
+}
+
+impl fmt::Display for CalibrationError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            CalibrationError::Inconsistent => {
+                "calibration query costs are inconsistent (min above max, or one of them 0)"
+            }
+        })
+    }
+}
+
+impl core::error::Error for CalibrationError {}
 
 #[cfg(test)]
 mod test {

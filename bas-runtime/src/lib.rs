@@ -36,7 +36,9 @@ pub use blob::{ActionSpec, BasisSpec, ControllerSpec, PolicySpec, SkewSpec, Tree
 #[cfg(any(test, feature = "alloc"))]
 pub use blob::{CompactLeavesSpec, CompactSplitSpec};
 pub use blob::{Policy, FORMAT_VERSION, MAGIC};
-pub use budget::{CostModel, CostUnit, CycleCounter, QueryCosts, SimCounter, UNLIMITED};
+pub use budget::{
+    CostModel, CostUnit, CycleCounter, QueryCosts, SimCounter, FIRST_QUERY_FACTOR, UNLIMITED,
+};
 /// The cycle counter and the cost model ([`controller::budget`], re-exported at its old path).
 pub use controller::budget;
 pub use controller::{Action, Controller, ControllerKind, Decision};
@@ -51,7 +53,7 @@ const _: () = assert!(core::mem::size_of::<Controller<'static>>() == CONTROLLER_
 /// `opt-level = 3`), over every kind of policy: the firmware parity test measures each
 /// committed blob's peak by stack painting and fails if one exceeds it.
 pub const DECIDE_STACK_BOUND_M4F: usize = 1280;
-pub use error::{DecideError, LoadError};
+pub use error::{CalibrationError, DecideError, LoadError};
 pub use math::MathKernel;
 pub use search::Search;
 

@@ -814,6 +814,7 @@ fn design_row(blob: &[u8], queries: u32) -> [f64; 13] {
             per_tree_node: v[10],
             per_block: v[11],
             per_action: v[12],
+            jitter_pct: 0,
         };
         let ctl = Controller::with_cost_model(Policy::new_checked(blob).unwrap(), m);
         *r = f64::from(ctl.budget_for(queries));

@@ -55,6 +55,7 @@ impl Controller<'_> {
                 bits: 0,
                 queries: 0,
                 truncated: true,
+                late: false,
             };
         }
         p.normalise_from(
@@ -91,6 +92,7 @@ impl Controller<'_> {
             bits: 1,
             queries: 1,
             truncated: false,
+            late: false,
         }
     }
 }

@@ -94,6 +94,7 @@ pub(super) fn walk<C: CycleCounter + ?Sized>(
         bits: search.step(),
         queries,
         truncated,
+        late: false,
     }
 }
 
@@ -127,5 +128,6 @@ pub(super) fn walk_sequential<C: CycleCounter + ?Sized>(
         bits: search.bits(),
         queries,
         truncated,
+        late: false,
     }
 }

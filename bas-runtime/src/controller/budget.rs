@@ -1,24 +1,34 @@
 //! Cycle budgets: the counter a decision reads, and the cost model that tells the search
 //! whether one more query fits.
 //!
-//! The contract is that a decision never *starts* a query it cannot finish within its
-//! budget. Before each query it compares the cycles already spent plus a bound on one
-//! query's cost with the budget. The bound is learned from the counter: a
-//! [`Controller`](crate::Controller) measures every query (from its start to the next
-//! one's) and keeps the slowest and the fastest it has seen, across decisions. The bound
-//! is the slowest plus the spread between them. Before the first measurement it is the
-//! [`CostModel`]'s estimate, scaled up by how much slower than modelled the decision's
-//! fixed part ran on this counter. So a board whose cycles run 1x to 3x the model keeps
-//! the contract, and one faster than the model gets the extra queries its speed buys.
+//! The contract (written out in the crate's README, "Budgets"): a decision never *starts*
+//! a query unless the cycles already spent plus a bound on one query fit in its budget,
+//! and every decision says whether it ended late ([`Decision::late`]). The bound is
+//! learned from the counter: a [`Controller`] reads it before every query and once after
+//! the last, so every query is measured (single-query controllers included), and keeps
+//! the slowest and fastest it has seen, across decisions ([`QueryCosts`], a `Copy` value
+//! that can be saved and restored). Once a query has been measured the bound is the
+//! slowest plus the spread between slowest and fastest, and at least the fastest scaled
+//! by the variation the cost model declares ([`CostModel::jitter_pct`]). Before the
+//! first measurement it is the model's query cost times [`FIRST_QUERY_FACTOR`], or the
+//! model scaled by how much slower than modelled the decision's fixed part ran, if that
+//! is larger.
 //!
 //! Calibrating on a board: run a decision with an unlimited budget under the DWT
 //! counter, divide its cycles by [`Controller::budget_for`](crate::Controller::budget_for)
 //! under [`CostModel::CORTEX_M4F_INSTRUCTIONS`] for the same queries, and build the
 //! controller with `CORTEX_M4F_INSTRUCTIONS.scaled(measured_ratio)` (or keep the default,
-//! 2 cycles per instruction, and let the controller learn).
+//! 2 cycles per instruction, and let the controller learn); save
+//! [`Controller::query_costs`] and give it to the next controller
+//! ([`Controller::set_query_costs`]) so that it starts calibrated.
 //!
 //! Here too: [`query_cost`], the model's cost of one query of a policy, and the
 //! per-decision bookkeeping that enforces the contract.
+//!
+//! [`Controller`]: crate::Controller
+//! [`Controller::query_costs`]: crate::Controller::query_costs
+//! [`Controller::set_query_costs`]: crate::Controller::set_query_costs
+//! [`Decision::late`]: crate::Decision::late
 
 use super::ControllerKind;
 use crate::basis::{Basis, RbfKernel};
@@ -124,7 +134,31 @@ pub struct CostModel {
     pub per_block: u32,
     /// Mapping one action variable's search point to its value.
     pub per_action: u32,
+    /// Declared variation of one query's cycles, in percent either side of a steady cost
+    /// (interrupts, flash wait states, caches): with `j`, a controller bounds the next
+    /// query by at least its fastest measured query times `(100 + j) / (100 - j)`, which
+    /// covers every query of a counter that keeps within `j`% of some steady cost. 0
+    /// trusts the measured extremes alone; values above [`MAX_JITTER_PCT`] count as it.
+    pub jitter_pct: u8,
 }
+
+/// `(100 + j) / (100 - j)` in 16.16 fixed point for a declared jitter of `j`%: computed
+/// once per decision, so that a query's bound costs a multiply, not a division.
+#[inline]
+pub(super) fn jitter_factor(jitter_pct: u8) -> u32 {
+    let j = u32::from(jitter_pct.min(MAX_JITTER_PCT));
+    ((100 + j) << 16) / (100 - j)
+}
+
+/// The largest [`CostModel::jitter_pct`] that counts: at 90% the bound is 19 times the
+/// fastest query.
+pub const MAX_JITTER_PCT: u8 = 90;
+
+/// Before a controller has measured a query, it starts one only if the model's query
+/// cost times this factor fits the budget: a counter up to this many times slower per
+/// query than the model cannot make the first query overrun. (A fixed part measured
+/// slower than modelled raises the bound further, by the same ratio.)
+pub const FIRST_QUERY_FACTOR: u32 = 2;
 
 impl CostModel {
     /// [`CORTEX_M4F_INSTRUCTIONS`](Self::CORTEX_M4F_INSTRUCTIONS) in cycles at 2 cycles
@@ -168,6 +202,7 @@ impl CostModel {
         per_tree_node: 19,
         per_block: 0,
         per_action: 364,
+        jitter_pct: 0,
     };
 
     /// Every coefficient times `num / den`, rounded up, in cycles: an instruction model
@@ -189,7 +224,13 @@ impl CostModel {
             per_tree_node: scale_up(self.per_tree_node, num, den),
             per_block: scale_up(self.per_block, num, den),
             per_action: scale_up(self.per_action, num, den),
+            jitter_pct: self.jitter_pct,
         }
+    }
+
+    /// The same model declaring `jitter_pct` (see [`CostModel::jitter_pct`]).
+    pub const fn with_jitter(self, jitter_pct: u8) -> CostModel {
+        CostModel { jitter_pct, ..self }
     }
 
     /// The model in cycles at `cycles_per_instruction` (to 1/1000, rounded up), as
@@ -218,6 +259,12 @@ const fn scale_up(x: u32, num: u32, den: u32) -> u32 {
 /// slowest and the fastest query, and the model's query cost scaled by how much slower
 /// or faster than modelled each decision's fixed part ran. A counter that does not
 /// advance (an emulator's DWT) teaches nothing.
+///
+/// This is a controller's calibration: a small `Copy` value to save
+/// ([`Controller::query_costs`](crate::Controller::query_costs)) and restore into a new
+/// controller of the same policy on the same core
+/// ([`Controller::set_query_costs`](crate::Controller::set_query_costs)), which then
+/// starts with the learned bound instead of [`FIRST_QUERY_FACTOR`] times the model.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct QueryCosts {
@@ -231,6 +278,16 @@ pub struct QueryCosts {
 }
 
 impl QueryCosts {
+    /// Whether the values can be a controller's measurements: none measured (`max` 0,
+    /// then `min` 0 too), or `0 < min <= max`.
+    pub fn is_consistent(&self) -> bool {
+        if self.max == 0 {
+            self.min == 0
+        } else {
+            self.min > 0 && self.min <= self.max
+        }
+    }
+
     /// Records one query that took `cycles`.
     #[inline]
     pub fn observe(&mut self, cycles: u32) {
@@ -255,18 +312,25 @@ impl QueryCosts {
         self.scaled = self.scaled.max(q.min(u32::MAX as u64) as u32);
     }
 
-    /// The bound on the next query, for a policy whose modelled query costs `query`:
-    /// until a query has been measured, the larger of the model and the model scaled by
-    /// the fixed part; then the slowest query plus the spread, or the scaled model if
-    /// that is larger.
+    /// The bound on the next query, for a policy whose modelled query costs `query` under
+    /// a model declaring `jitter_pct`: until a query has been measured, the larger of
+    /// [`FIRST_QUERY_FACTOR`] times the model and the model scaled by the fixed part;
+    /// then the slowest query plus the spread between slowest and fastest, and at least
+    /// the fastest times `(100 + jitter_pct) / (100 - jitter_pct)`.
     #[inline]
-    pub fn bound(&self, query: u32) -> u32 {
+    pub fn bound(&self, query: u32, jitter_pct: u8) -> u32 {
+        self.bound_with(query, jitter_factor(jitter_pct))
+    }
+
+    /// [`bound`](Self::bound) with the jitter as its 16.16 factor.
+    #[inline]
+    pub(super) fn bound_with(&self, query: u32, jitter_factor: u32) -> u32 {
         if self.max == 0 {
-            query.max(self.scaled)
+            query.saturating_mul(FIRST_QUERY_FACTOR).max(self.scaled)
         } else {
-            self.max
-                .saturating_add(self.max - self.min)
-                .max(self.scaled)
+            let spread = self.max.saturating_add(self.max.saturating_sub(self.min));
+            let jitter = (self.min as u64 * jitter_factor as u64) >> 16;
+            spread.max(jitter.min(u32::MAX as u64) as u32)
         }
     }
 }
@@ -281,22 +345,23 @@ impl Default for CostModel {
 pub(super) struct Clock {
     pub(super) start: u32,
     pub(super) budget: u32,
-    /// Bound on one query (see [`QueryCosts::bound`]).
-    pub(super) bound: u32,
     /// The model's cost of one query, charged to a simulated counter.
     pub(super) cost: u32,
     /// The model's cost of the decision's fixed part.
     pub(super) fixed: u32,
+    /// The declared jitter as a 16.16 factor ([`CostModel::jitter_pct`]).
+    pub(super) jitter: u32,
     /// The controller's measurements, updated by this decision's queries.
     pub(super) costs: QueryCosts,
-    /// When the last query started, if one did.
+    /// When the last query started, if one did and has not been measured yet.
     pub(super) start_query: Option<u32>,
 }
 
 impl Clock {
     /// Whether one more query fits; records when it starts. A query's time is measured
-    /// from its start to the next one's, bookkeeping in between included, so that one
-    /// counter read per query serves both the check and the bound.
+    /// from its start to the next one's (or to [`finish`](Self::finish) for the last),
+    /// bookkeeping in between included, so that one counter read per query serves both
+    /// the check and the bound.
     #[inline]
     pub(super) fn query<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) -> bool {
         let now = counter.now();
@@ -305,15 +370,27 @@ impl Clock {
             Some(t) => self.costs.observe(now.wrapping_sub(t)),
             None => self.costs.observe_fixed(self.cost, self.fixed, elapsed),
         }
-        self.bound = self.costs.bound(self.cost);
+        let bound = self.costs.bound_with(self.cost, self.jitter);
         self.start_query = Some(now);
-        elapsed.saturating_add(self.bound) <= self.budget
+        elapsed.saturating_add(bound) <= self.budget
     }
 
     /// Charges a finished query.
     #[inline]
     pub(super) fn done<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) {
         counter.charge(self.cost);
+    }
+
+    /// Reads the counter once more at the end of the decision: measures the last query
+    /// (so that a decision of one query teaches its controller too) and returns the
+    /// cycles the whole decision took.
+    #[inline]
+    pub(super) fn finish<C: CycleCounter + ?Sized>(&mut self, counter: &mut C) -> u32 {
+        let now = counter.now();
+        if let Some(t) = self.start_query.take() {
+            self.costs.observe(now.wrapping_sub(t));
+        }
+        now.wrapping_sub(self.start)
     }
 }
 

@@ -50,6 +50,7 @@ impl Controller<'_> {
             bits: ceil_log2(p.blocks() as u32),
             queries: 1,
             truncated: false,
+            late: false,
         }
     }
 }

@@ -3,7 +3,9 @@
 
 use super::budget::{Clock, CycleCounter};
 use super::query::Query;
-use super::{action_of, ceil_log2, safe_decision, Controller, Decision, MAX_EXHAUSTIVE};
+use super::{
+    action_of, ceil_log2, floor_log2, safe_decision, Controller, Decision, MAX_EXHAUSTIVE,
+};
 use crate::basis::MAX_INPUTS;
 use crate::{LoadError, MAX_ACTION_VARS};
 
@@ -66,10 +68,11 @@ impl Controller<'_> {
                 bits: if queries == total {
                     ceil_log2(total)
                 } else {
-                    0
+                    floor_log2(queries)
                 },
                 queries,
                 truncated: queries < total,
+                late: false,
             },
         }
     }

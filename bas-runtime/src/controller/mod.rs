@@ -17,13 +17,15 @@ use crate::action::ActionSpace;
 use crate::basis::{RbfRows, MAX_INPUTS};
 use crate::le::F32s;
 use crate::search::SequentialSearch;
-use crate::{DecideError, LoadError, Policy, MAX_ACTION_VARS};
-use budget::{Clock, CostModel, CycleCounter, QueryCosts};
+use crate::{CalibrationError, DecideError, LoadError, Policy, MAX_ACTION_VARS};
+use budget::{jitter_factor, Clock, CostModel, CycleCounter, QueryCosts};
 
 #[cfg(feature = "aam")]
 mod aam;
 mod bas;
 pub mod budget;
+#[cfg(all(test, feature = "discrete", feature = "exhaustive", feature = "aam"))]
+mod budget_tests;
 #[cfg(feature = "discrete")]
 mod discrete;
 #[cfg(feature = "exhaustive")]
@@ -173,13 +175,21 @@ pub struct Decision {
     pub action: Action,
     /// Resolution reached, in bits per action variable: binary decisions made by BAS (the
     /// largest number made for any one variable; per variable:
-    /// [`Controller::bits_per_variable`]); 1 for an AAM step; `ceil(log2(candidates))` for a complete discrete or exhaustive
-    /// scan; 0 when nothing was decided.
+    /// [`Controller::bits_per_variable`]); 1 for an AAM step; `ceil(log2(candidates))`
+    /// for a complete discrete or exhaustive scan, and `floor(log2(queries))` for an
+    /// exhaustive scan cut short (the best of the candidates it scanned; the fraction
+    /// scanned is `queries / Controller::full_queries()`); 0 when nothing was decided.
     pub bits: u8,
     /// Policy queries made (feature evaluations).
     pub queries: u32,
     /// Whether the budget stopped the decision before it was complete.
     pub truncated: bool,
+    /// Whether the decision ended late: the budget was below the modelled fixed part
+    /// ([`Controller::decide_cycles`]), or the counter measured more cycles, from the
+    /// call's first read to its last, than the budget. Never set under
+    /// [`UNLIMITED`](budget::UNLIMITED). Firmware counts these: each is a broken
+    /// deadline, or one the budget could not have kept.
+    pub late: bool,
 }
 
 /// The state AAM keeps between calls.
@@ -227,10 +237,7 @@ impl<'a> Controller<'a> {
 
     /// A controller whose budget checks use `model`.
     pub fn with_cost_model(policy: Policy<'a>, model: CostModel) -> Self {
-        let query_cost = query_cost(&policy, &model);
-        let decide_cost = model
-            .decide
-            .saturating_add(model.per_input.saturating_mul(policy.state_dim() as u32));
+        let (query_cost, decide_cost) = model_costs(&policy, &model);
         let initial = match policy.controller() {
             ControllerKind::Aam { initial_step, .. } => *initial_step,
             _ => 1.0,
@@ -258,6 +265,15 @@ impl<'a> Controller<'a> {
         &self.model
     }
 
+    /// Uses `model` from the next decision on (a model calibrated on the board, say). The
+    /// measured query costs stay (they are the counter's, not the model's), except the
+    /// fixed part's scaling of the old model's query cost, which is dropped.
+    pub fn set_cost_model(&mut self, model: CostModel) {
+        (self.query_cost, self.decide_cost) = model_costs(&self.policy, &model);
+        self.model = model;
+        self.costs.scaled = 0;
+    }
+
     /// Modelled cycles of one query.
     pub fn query_cycles(&self) -> u32 {
         self.query_cost
@@ -268,9 +284,24 @@ impl<'a> Controller<'a> {
         self.decide_cost
     }
 
-    /// What this controller has measured of its queries (see [`crate::budget`]).
+    /// What this controller has measured of its queries (see [`crate::budget`]): its
+    /// calibration, to save and give to a later controller of the same policy on the
+    /// same core ([`set_query_costs`](Self::set_query_costs)).
     pub fn query_costs(&self) -> QueryCosts {
         self.costs
+    }
+
+    /// Restores a calibration saved from [`query_costs`](Self::query_costs), so that the
+    /// first query is bounded by what was measured rather than by
+    /// [`FIRST_QUERY_FACTOR`](budget::FIRST_QUERY_FACTOR) times the model. Refuses
+    /// values that cannot be measurements ([`QueryCosts::is_consistent`]), keeping the
+    /// present ones.
+    pub fn set_query_costs(&mut self, costs: QueryCosts) -> Result<(), CalibrationError> {
+        if !costs.is_consistent() {
+            return Err(CalibrationError::Inconsistent);
+        }
+        self.costs = costs;
+        Ok(())
     }
 
     /// Forgets the measured query costs, so that the next decision bounds its first
@@ -319,8 +350,10 @@ impl<'a> Controller<'a> {
 
     /// Decides the action for `state` within `budget` cycles read from `counter`.
     ///
-    /// Never starts a query that the cost bound says would overrun the budget; with too
-    /// small a budget for all of them it returns the best action found so far (for BAS,
+    /// Never starts a query that the cost bound says would overrun the budget (the
+    /// contract, and its assumptions on the counter, are in [`crate::budget`] and the
+    /// crate's README); a decision that ended late anyway says so
+    /// ([`Decision::late`]). With too small a budget for all of them it returns the best action found so far (for BAS,
     /// the current search point: a valid action at a coarser resolution), and a zero
     /// budget gives [`Policy::safe_action`]. A state of the wrong length or with a
     /// non-finite value is an error; the caller can then actuate `safe_action()`.
@@ -357,9 +390,9 @@ impl<'a> Controller<'a> {
         let mut clock = Clock {
             start,
             budget,
-            bound: self.query_cost,
             cost: self.query_cost,
             fixed: self.decide_cost,
+            jitter: jitter_factor(self.model.jitter_pct),
             costs: self.costs,
             start_query: None,
         };
@@ -367,7 +400,7 @@ impl<'a> Controller<'a> {
         if budget < self.decide_cost {
             clock.budget = 0;
         }
-        let d = match *self.policy.controller() {
+        let mut d = match *self.policy.controller() {
             ControllerKind::Bas => self.bas(&mut z, &mut clock, counter),
             ControllerKind::BasSequential => self.bas_sequential(&mut z, &mut clock, counter),
             ControllerKind::BasLevels => self.bas_levels(&mut z, &mut clock, counter),
@@ -388,7 +421,9 @@ impl<'a> Controller<'a> {
             #[allow(unreachable_patterns)]
             _ => self.safe_decision(),
         };
+        let spent = clock.finish(counter);
         self.costs = clock.costs;
+        d.late = budget < self.decide_cost || spent > budget;
         Ok(d)
     }
 
@@ -436,7 +471,16 @@ fn safe_decision(p: &Policy<'_>) -> Decision {
         bits: 0,
         queries: 0,
         truncated: true,
+        late: false,
     }
+}
+
+/// The model's cycles of one query of `policy` and of a decision's fixed part.
+fn model_costs(policy: &Policy<'_>, model: &CostModel) -> (u32, u32) {
+    let decide = model
+        .decide
+        .saturating_add(model.per_input.saturating_mul(policy.state_dim() as u32));
+    (query_cost(policy, model), decide)
 }
 
 fn action_of(a: &[f32; MAX_ACTION_VARS], n: usize) -> Action {
@@ -453,4 +497,10 @@ fn action_of(a: &[f32; MAX_ACTION_VARS], n: usize) -> Action {
 )]
 fn ceil_log2(n: u32) -> u8 {
     (32 - n.saturating_sub(1).leading_zeros()) as u8
+}
+
+/// `floor(log2(n))`, 0 for 0.
+#[cfg(feature = "exhaustive")]
+fn floor_log2(n: u32) -> u8 {
+    n.checked_ilog2().unwrap_or(0) as u8
 }

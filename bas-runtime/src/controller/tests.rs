@@ -66,13 +66,14 @@ fn no_decision_overruns_a_counter_slower_than_the_model() {
             (2, 1, 20),
             (3, 1, 10),
         ] {
-            let mut ctl = controller(&blob);
+            // The jitter declared, as a board's variation would be.
+            let model = CostModel::default().with_jitter(jitter as u8);
+            let mut ctl = Controller::with_cost_model(Policy::new_checked(&blob).unwrap(), model);
             let full = ctl.budget_for(8);
             let state: Vec<f32> = (0..ctl.policy().state_dim())
                 .map(|i| 0.1 * i as f32)
                 .collect();
             let mut budget = 0u32;
-            let mut first = true;
             while budget < 4 * full {
                 let mut clock = Slow::new(num, den, jitter);
                 let d = ctl.decide(&state, budget, &mut clock).unwrap();
@@ -81,11 +82,11 @@ fn no_decision_overruns_a_counter_slower_than_the_model() {
                     "{num}/{den} +{jitter}%: budget {budget}, spent {}",
                     clock.cycles
                 );
-                if jitter == 0 && d.truncated && !first {
+                if jitter == 0 && d.truncated && ctl.query_costs().max > 0 {
                     // As many queries as the budget pays for at this speed, up to the
                     // rounding of the scaled bound (a cycle or two).
                     let q = ceil_scaled(ctl.query_cycles(), num, den);
-                    let bound = ctl.query_costs().bound(ctl.query_cycles());
+                    let bound = ctl.query_costs().bound(ctl.query_cycles(), 0);
                     assert!(bound - q <= 2, "{num}/{den}: bound {bound}, query {q}");
                     assert!(
                         budget < clock.cycles + bound,
@@ -93,7 +94,6 @@ fn no_decision_overruns_a_counter_slower_than_the_model() {
                         clock.cycles
                     );
                 }
-                first = false;
                 budget += full / 37 + 1;
             }
             if num != den || jitter != 0 {
@@ -385,6 +385,9 @@ fn sequential_is_anytime_under_a_budget() {
 fn bits_per_variable_of_the_joint_search() {
     let blob = testkit::tracking_bas(&[5, 3]).to_blob().unwrap();
     let mut ctl = controller(&blob);
+    // Calibrated first, so that a budget for one query affords it.
+    ctl.decide(&[0.2, 0.1], UNLIMITED, &mut SimCounter::new())
+        .unwrap();
     for k in 0..=5u32 {
         let d = ctl
             .decide(&[0.2, 0.1], ctl.budget_for(k), &mut SimCounter::new())

@@ -66,6 +66,7 @@ impl<'a> Oracle<'a> {
         }
         let sd = self.ctl.policy().state_dim();
         let mut clock = SimCounter::new();
+        let costs = self.ctl.query_costs();
         let d = match self.ctl.decide(state, budget, &mut clock) {
             Ok(d) => d,
             Err(e) => {
@@ -80,6 +81,17 @@ impl<'a> Oracle<'a> {
         };
         self.check(&d, state, budget, clock.cycles());
         if !matches!(self.kind, ControllerKind::Aam { .. }) {
+            // A decision that calibrated the controller may let the next one start a
+            // query the first did not (its bound no longer the model's first-query
+            // factor); the one after that must repeat it.
+            let d = if self.ctl.query_costs() == costs {
+                d.clone()
+            } else {
+                let mut clock = SimCounter::new();
+                let d = self.ctl.decide(state, budget, &mut clock).unwrap();
+                self.check(&d, state, budget, clock.cycles());
+                d
+            };
             let again = self.ctl.decide(state, budget, &mut SimCounter::new());
             // Bit-identical (NaN-free: actions are clamped into finite ranges).
             assert_eq!(again.as_ref().ok(), Some(&d), "not deterministic");
@@ -123,12 +135,17 @@ impl<'a> Oracle<'a> {
         if budget == 0 {
             assert_eq!(d.queries, 0, "queries under a zero budget");
         }
-        // The budget contract, with the model's own counter.
+        // The budget contract, with the model's own counter, and its report.
         if budget != UNLIMITED {
             assert!(
                 spent <= budget.max(self.ctl.decide_cycles()),
                 "spent {spent} of {budget}"
             );
         }
+        assert_eq!(
+            d.late,
+            spent > budget || budget < self.ctl.decide_cycles(),
+            "late flag: spent {spent} of {budget}"
+        );
     }
 }

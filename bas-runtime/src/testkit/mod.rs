@@ -6,7 +6,8 @@
 //! - [`kinds`]: small policies whose decisions are known in closed form (the unit tests);
 //! - [`seeds`]: one named policy of every kind (the mutation test, the fuzz corpus);
 //! - [`firmware`]: the parity test's generated policies, whose bytes are committed;
-//! - [`contract`]: [`Oracle`], a controller that checks every decision it makes.
+//! - [`contract`]: [`Oracle`], a controller that checks every decision it makes;
+//! - [`counters`]: [`StressCounter`], a counter wrong the ways a core's counter is.
 
 #![allow(
     clippy::unwrap_used,
@@ -22,11 +23,13 @@ use std::vec::Vec;
 use crate::blob::{ActionSpec, SkewSpec};
 
 pub mod contract;
+pub mod counters;
 pub mod firmware;
 pub mod kinds;
 pub mod seeds;
 
 pub use contract::Oracle;
+pub use counters::StressCounter;
 pub use kinds::*;
 
 /// A deterministic generator (SplitMix64): the same sequence everywhere, no dependency.
