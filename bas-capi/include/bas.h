@@ -20,7 +20,7 @@
  * from anywhere.
  *
  * Errors: every fallible function returns a bas_status, BAS_OK (0) on success; the codes
- * are stable (the runtime's errors 1 to 25 in the runtime's order, this API's from 100)
+ * are stable (the runtime's errors 1 to 27 in the runtime's order, this API's from 100)
  * and bas_strerror(code) is their text.
  */
 
@@ -77,6 +77,8 @@
 // Alignment in bytes the controller memory needs.
 #define BAS_CONTROLLER_ALIGN 8
 #endif
+
+
 
 // A status code: `BAS_OK` (0) or what went wrong. Returned by every fallible entry
 // point; `bas_strerror` gives its text.
@@ -138,6 +140,9 @@ enum bas_status
   // The blob is well formed but needs a controller, basis or skew that this build of
   // the runtime left out (its Cargo feature is off). (Code 25 is retired.)
   BAS_ERR_UNSUPPORTED = 26,
+  // A calibration given to `bas_calibration_set` or `bas_controller_init_with` cannot
+  // be a controller's measurements (`min` above `max`, or one of them 0).
+  BAS_ERR_INCONSISTENT = 27,
   // A pointer argument that must not be NULL is NULL.
   BAS_ERR_NULL_POINTER = 100,
   // The memory given to `bas_controller_init` is smaller than `BAS_CONTROLLER_SIZE`.
@@ -180,6 +185,59 @@ typedef struct {
   float safe_action[BAS_MAX_ACTIONS];
 } bas_policy_info;
 
+// The cost model a controller bounds its budget with, in cycles of the counter its
+// decisions read: every coefficient of the runtime's `CostModel` (its documentation
+// says what each counts). `bas_cost_model_cortex_m4f` gives the fitted Cortex-M4F model
+// at a board's measured cycles per instruction; `bas_controller_cost_model` a
+// controller's current one.
+typedef struct {
+  // Fixed cost of one decide call.
+  uint32_t decide;
+  // Normalising one input.
+  uint32_t per_input;
+  // Fixed cost of one query.
+  uint32_t query;
+  // One input's share of one RBF centre's distance.
+  uint32_t per_centre_input;
+  // One `exp` with the exact kernel.
+  uint32_t exp_exact;
+  // One `exp` with the fast kernel.
+  uint32_t exp_fast;
+  // One `sqrt` with the exact kernel.
+  uint32_t sqrt_exact;
+  // One `sqrt` with the fast kernel.
+  uint32_t sqrt_fast;
+  // One multiplication in a polynomial term, or one term's overhead.
+  uint32_t per_term_factor;
+  // One feature-times-weight multiply-add.
+  uint32_t per_weight;
+  // One tree node visited.
+  uint32_t per_tree_node;
+  // Comparing one block's value in the argmax.
+  uint32_t per_block;
+  // Mapping one action variable's search point to its value.
+  uint32_t per_action;
+  // Declared variation of one query's cycles, percent either side of a steady cost
+  // (0 to 90; more counts as 90): the bound on a query is then at least the fastest
+  // measured times (100 + j) / (100 - j).
+  uint8_t jitter_pct;
+} bas_cost_model;
+
+// A controller's calibration: the query costs it has measured on its counter, to save
+// (`bas_calibration_get`) and give to a later controller of the same policy on the same
+// core (`bas_calibration_set`, `bas_controller_init_with`), which then starts with the
+// learned bound instead of `BAS_FIRST_QUERY_FACTOR` times the model. All 0: nothing
+// measured.
+typedef struct {
+  // The slowest query measured, in counter cycles; 0 before the first.
+  uint32_t max;
+  // The fastest query measured; 0 before the first.
+  uint32_t min;
+  // The model's query cost scaled by the slowest measured / modelled fixed part; 0
+  // before the first.
+  uint32_t scaled;
+} bas_calibration;
+
 // A free-running cycle counter: returns the current count (it may wrap; only
 // differences are used). `user` is the pointer given to `bas_decide`. Called at the
 // start of a decision and before and after each query; it must not use the controller
@@ -201,6 +259,11 @@ typedef struct {
   uint8_t bits;
   // Whether the budget stopped the decision before it was complete.
   bool truncated;
+  // Whether the decision ended late: the budget was below the modelled fixed part, or
+  // the counter measured more cycles than the budget from the call's first reading
+  // to its last. Never set with `BAS_UNLIMITED`. Count these: each is a deadline the
+  // budget did not keep (see "Budgets" above).
+  bool late;
 } bas_decision;
 
 // Memory for one controller with the right size and alignment, for callers that want
@@ -245,6 +308,61 @@ bas_status bas_policy_check(const uint8_t *blob, size_t len, bas_policy_info *in
 // reads of `len` bytes, unchanged while the controller lives; `out` is NULL or a
 // writable `bas_controller *`. No other live controller may occupy `mem`.
 bas_status bas_controller_init(void *mem, size_t mem_size, const uint8_t *blob, size_t len, bas_controller **out);
+
+// As `bas_controller_init`, with the controller's cost model (`model`; NULL: the
+// default, the fitted Cortex-M4F model at 2 cycles per instruction) and a saved
+// calibration (`calibration`, from `bas_calibration_get` on a controller of the same
+// policy and core; NULL: none, the first query then needs `BAS_FIRST_QUERY_FACTOR`
+// times the model). `BAS_ERR_INCONSISTENT` if the calibration cannot be measurements;
+// on every error `*out` is NULL and `mem` is not written.
+//
+// # Safety
+// As `bas_controller_init`; `model` and `calibration` are NULL or point to readable
+// values.
+bas_status bas_controller_init_with(void *mem, size_t mem_size, const uint8_t *blob, size_t len, const bas_cost_model *model, const bas_calibration *calibration, bas_controller **out);
+
+// The controller's cost model, in the cycles it budgets (`BAS_OK`, or
+// `BAS_ERR_NULL_POINTER`).
+//
+// # Safety
+// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere; `out`
+// is NULL or points to a writable `bas_cost_model`.
+bas_status bas_controller_cost_model(const bas_controller *ctl, bas_cost_model *out);
+
+// Makes `model` the controller's cost model from its next decision on (a model
+// calibrated on the board). The measured calibration stays, but for its `scaled`
+// part, which belonged to the old model. `BAS_OK`, or `BAS_ERR_NULL_POINTER`.
+//
+// # Safety
+// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere;
+// `model` is NULL or points to a readable `bas_cost_model`.
+bas_status bas_controller_set_cost_model(bas_controller *ctl, const bas_cost_model *model);
+
+// The fitted Cortex-M4F model (QEMU instruction counts) in cycles at
+// `cycles_per_instruction_milli / 1000` cycles per instruction (rounded up), declaring
+// `jitter_pct`, written to `*out`. The default model is this at 2000 and 0.
+// `BAS_OK`, or `BAS_ERR_NULL_POINTER`.
+//
+// # Safety
+// `out` is NULL or points to a writable `bas_cost_model`.
+bas_status bas_cost_model_cortex_m4f(uint32_t cycles_per_instruction_milli, uint8_t jitter_pct, bas_cost_model *out);
+
+// Writes the controller's calibration (what it has measured of its queries) to
+// `*out`. `BAS_OK`, or `BAS_ERR_NULL_POINTER`.
+//
+// # Safety
+// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere; `out`
+// is NULL or points to a writable `bas_calibration`.
+bas_status bas_calibration_get(const bas_controller *ctl, bas_calibration *out);
+
+// Restores a calibration saved by `bas_calibration_get` (all zeros forgets what was
+// measured). `BAS_OK`; `BAS_ERR_INCONSISTENT` when it cannot be measurements (the
+// controller then keeps its own); `BAS_ERR_NULL_POINTER`.
+//
+// # Safety
+// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere; `cal`
+// is NULL or points to a readable `bas_calibration`.
+bas_status bas_calibration_set(bas_controller *ctl, const bas_calibration *cal);
 
 // Writes what the controller's policy says about itself to `info`. `BAS_OK`, or
 // `BAS_ERR_NULL_POINTER` when either pointer is NULL.

@@ -14,9 +14,10 @@
 //! it says, that the blob outlives its controller) is the caller's contract, stated on
 //! each function.
 //!
-//! Codes: `BAS_OK` is 0; each variant of the runtime's two error types,
-//! [`bas_runtime::LoadError`] and [`bas_runtime::DecideError`], has a code of its own
-//! below 100 (1 to 22 and 26 for loading, 23 and 24 for deciding; 25 was the writer's
+//! Codes: `BAS_OK` is 0; each variant of the runtime's error types,
+//! [`bas_runtime::LoadError`], [`bas_runtime::DecideError`] and
+//! [`bas_runtime::CalibrationError`], has a code of its own below 100 (1 to 22 and 26 for
+//! loading, 23 and 24 for deciding, 27 for a calibration; 25 was the writer's
 //! `BufferTooSmall` and stays unused); the errors of this API itself start at 100. The
 //! numbers are stable: a new runtime variant gets the next free number below 100.
 
@@ -42,7 +43,10 @@ extern crate std;
 use core::ffi::{c_char, c_void, CStr};
 use core::mem::{align_of, size_of};
 
-use bas_runtime::{Controller, CycleCounter, DecideError, Decision, LoadError, Policy, SimCounter};
+use bas_runtime::{
+    CalibrationError, Controller, CostModel, CostUnit, CycleCounter, DecideError, Decision,
+    LoadError, Policy, QueryCosts, SimCounter,
+};
 
 /// Most action variables a policy may have (the length of every action array here).
 pub const BAS_MAX_ACTIONS: usize = 4;
@@ -150,6 +154,9 @@ pub enum BasStatus {
     /// The blob is well formed but needs a controller, basis or skew that this build of
     /// the runtime left out (its Cargo feature is off). (Code 25 is retired.)
     BAS_ERR_UNSUPPORTED = 26,
+    /// A calibration given to `bas_calibration_set` or `bas_controller_init_with` cannot
+    /// be a controller's measurements (`min` above `max`, or one of them 0).
+    BAS_ERR_INCONSISTENT = 27,
     /// A pointer argument that must not be NULL is NULL.
     BAS_ERR_NULL_POINTER = 100,
     /// The memory given to `bas_controller_init` is smaller than `BAS_CONTROLLER_SIZE`.
@@ -198,6 +205,21 @@ pub const DECIDE_ERRORS: [(DecideError, BasStatus); 2] = [
     (DecideError::StateLength, BAS_ERR_STATE_LENGTH),
     (DecideError::NonFiniteState, BAS_ERR_NON_FINITE_STATE),
 ];
+
+/// Every calibration error with its code, in the runtime's declaration order.
+#[doc(hidden)]
+pub const CALIBRATION_ERRORS: [(CalibrationError, BasStatus); 1] =
+    [(CalibrationError::Inconsistent, BAS_ERR_INCONSISTENT)];
+
+/// The code of a calibration error.
+#[doc(hidden)]
+pub fn calibration_status(e: CalibrationError) -> BasStatus {
+    match e {
+        CalibrationError::Inconsistent => BAS_ERR_INCONSISTENT,
+        // `CalibrationError` is non-exhaustive; tests/errors.rs fails when a variant lands here.
+        _ => BAS_ERR_RUNTIME_OTHER,
+    }
+}
 
 /// The code of a load error.
 #[doc(hidden)]
@@ -271,6 +293,7 @@ fn message(code: i32) -> &'static CStr {
         23 => c"state has the wrong number of components",
         24 => c"state contains NaN or an infinite value",
         26 => c"policy needs a controller, basis or skew this runtime was built without",
+        27 => c"calibration query costs are inconsistent (min above max, or one of them 0)",
         100 => c"a required pointer argument is NULL",
         101 => c"controller memory is smaller than BAS_CONTROLLER_SIZE",
         102 => c"memory or state is not aligned (BAS_CONTROLLER_ALIGN, float)",
@@ -336,7 +359,124 @@ pub struct BasDecision {
     pub bits: u8,
     /// Whether the budget stopped the decision before it was complete.
     pub truncated: bool,
+    /// Whether the decision ended late: the budget was below the modelled fixed part, or
+    /// the counter measured more cycles than the budget from the call's first reading
+    /// to its last. Never set with `BAS_UNLIMITED`. Count these: each is a deadline the
+    /// budget did not keep (see "Budgets" above).
+    pub late: bool,
 }
+
+/// The cost model a controller bounds its budget with, in cycles of the counter its
+/// decisions read: every coefficient of the runtime's `CostModel` (its documentation
+/// says what each counts). `bas_cost_model_cortex_m4f` gives the fitted Cortex-M4F model
+/// at a board's measured cycles per instruction; `bas_controller_cost_model` a
+/// controller's current one.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BasCostModel {
+    /// Fixed cost of one decide call.
+    pub decide: u32,
+    /// Normalising one input.
+    pub per_input: u32,
+    /// Fixed cost of one query.
+    pub query: u32,
+    /// One input's share of one RBF centre's distance.
+    pub per_centre_input: u32,
+    /// One `exp` with the exact kernel.
+    pub exp_exact: u32,
+    /// One `exp` with the fast kernel.
+    pub exp_fast: u32,
+    /// One `sqrt` with the exact kernel.
+    pub sqrt_exact: u32,
+    /// One `sqrt` with the fast kernel.
+    pub sqrt_fast: u32,
+    /// One multiplication in a polynomial term, or one term's overhead.
+    pub per_term_factor: u32,
+    /// One feature-times-weight multiply-add.
+    pub per_weight: u32,
+    /// One tree node visited.
+    pub per_tree_node: u32,
+    /// Comparing one block's value in the argmax.
+    pub per_block: u32,
+    /// Mapping one action variable's search point to its value.
+    pub per_action: u32,
+    /// Declared variation of one query's cycles, percent either side of a steady cost
+    /// (0 to 90; more counts as 90): the bound on a query is then at least the fastest
+    /// measured times (100 + j) / (100 - j).
+    pub jitter_pct: u8,
+}
+
+impl BasCostModel {
+    fn of(m: &CostModel) -> Self {
+        BasCostModel {
+            decide: m.decide,
+            per_input: m.per_input,
+            query: m.query,
+            per_centre_input: m.per_centre_input,
+            exp_exact: m.exp_exact,
+            exp_fast: m.exp_fast,
+            sqrt_exact: m.sqrt_exact,
+            sqrt_fast: m.sqrt_fast,
+            per_term_factor: m.per_term_factor,
+            per_weight: m.per_weight,
+            per_tree_node: m.per_tree_node,
+            per_block: m.per_block,
+            per_action: m.per_action,
+            jitter_pct: m.jitter_pct,
+        }
+    }
+
+    fn model(&self) -> CostModel {
+        CostModel {
+            unit: CostUnit::Cycles,
+            decide: self.decide,
+            per_input: self.per_input,
+            query: self.query,
+            per_centre_input: self.per_centre_input,
+            exp_exact: self.exp_exact,
+            exp_fast: self.exp_fast,
+            sqrt_exact: self.sqrt_exact,
+            sqrt_fast: self.sqrt_fast,
+            per_term_factor: self.per_term_factor,
+            per_weight: self.per_weight,
+            per_tree_node: self.per_tree_node,
+            per_block: self.per_block,
+            per_action: self.per_action,
+            jitter_pct: self.jitter_pct,
+        }
+    }
+}
+
+/// A controller's calibration: the query costs it has measured on its counter, to save
+/// (`bas_calibration_get`) and give to a later controller of the same policy on the same
+/// core (`bas_calibration_set`, `bas_controller_init_with`), which then starts with the
+/// learned bound instead of `BAS_FIRST_QUERY_FACTOR` times the model. All 0: nothing
+/// measured.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BasCalibration {
+    /// The slowest query measured, in counter cycles; 0 before the first.
+    pub max: u32,
+    /// The fastest query measured; 0 before the first.
+    pub min: u32,
+    /// The model's query cost scaled by the slowest measured / modelled fixed part; 0
+    /// before the first.
+    pub scaled: u32,
+}
+
+impl BasCalibration {
+    fn costs(&self) -> QueryCosts {
+        QueryCosts {
+            max: self.max,
+            min: self.min,
+            scaled: self.scaled,
+        }
+    }
+}
+
+/// Before a controller has measured a query (no calibration), it starts one only if the
+/// model's query cost times this factor fits the budget.
+pub const BAS_FIRST_QUERY_FACTOR: u32 = bas_runtime::FIRST_QUERY_FACTOR;
 
 /// A free-running cycle counter: returns the current count (it may wrap; only
 /// differences are used). `user` is the pointer given to `bas_decide`. Called at the
@@ -380,6 +520,11 @@ impl CycleCounter for Clock {
         if let Clock::Model(c) = self {
             c.charge(cycles);
         }
+    }
+
+    #[inline]
+    fn is_model(&self) -> bool {
+        matches!(self, Clock::Model(_))
     }
 }
 
@@ -479,6 +624,33 @@ pub unsafe extern "C" fn bas_controller_init(
     len: usize,
     out: *mut *mut BasController,
 ) -> BasStatus {
+    // SAFETY: this function's contract is `init`'s, without a model or calibration.
+    unsafe {
+        init(
+            mem,
+            mem_size,
+            blob,
+            len,
+            core::ptr::null(),
+            core::ptr::null(),
+            out,
+        )
+    }
+}
+
+/// The one placement path of `bas_controller_init` and `bas_controller_init_with`.
+///
+/// # Safety
+/// The contract of `bas_controller_init_with`.
+unsafe fn init(
+    mem: *mut c_void,
+    mem_size: usize,
+    blob: *const u8,
+    len: usize,
+    model: *const BasCostModel,
+    calibration: *const BasCalibration,
+    out: *mut *mut BasController,
+) -> BasStatus {
     // SAFETY: NULL or a writable pointer slot (the caller's contract).
     let Some(out) = (unsafe { out.as_mut() }) else {
         return BAS_ERR_NULL_POINTER;
@@ -500,20 +672,164 @@ pub unsafe extern "C" fn bas_controller_init(
         Ok(b) => b,
         Err(s) => return s,
     };
-    match Policy::new_checked(bytes) {
-        Ok(p) => {
-            // SAFETY: `mem` is non-NULL, aligned for `BasController`, valid for writes of
-            // at least its size (checked above and by the caller's contract), and holds
-            // no live controller; `BasController` has no drop glue to skip.
-            unsafe {
-                mem.write(BasController {
-                    inner: Controller::new(p),
-                })
-            };
-            *out = mem;
+    let mut ctl = match Policy::new_checked(bytes) {
+        Ok(p) => Controller::new(p),
+        Err(e) => return load_status(e),
+    };
+    // SAFETY: NULL or readable values (the caller's contract).
+    if let Some(m) = unsafe { model.as_ref() } {
+        ctl.set_cost_model(m.model());
+    }
+    // SAFETY: as above.
+    if let Some(c) = unsafe { calibration.as_ref() } {
+        if let Err(e) = ctl.set_query_costs(c.costs()) {
+            return calibration_status(e);
+        }
+    }
+    // SAFETY: `mem` is non-NULL, aligned for `BasController`, valid for writes of at
+    // least its size (checked above and by the caller's contract), and holds no live
+    // controller; `BasController` has no drop glue to skip.
+    unsafe { mem.write(BasController { inner: ctl }) };
+    *out = mem;
+    BAS_OK
+}
+
+/// As `bas_controller_init`, with the controller's cost model (`model`; NULL: the
+/// default, the fitted Cortex-M4F model at 2 cycles per instruction) and a saved
+/// calibration (`calibration`, from `bas_calibration_get` on a controller of the same
+/// policy and core; NULL: none, the first query then needs `BAS_FIRST_QUERY_FACTOR`
+/// times the model). `BAS_ERR_INCONSISTENT` if the calibration cannot be measurements;
+/// on every error `*out` is NULL and `mem` is not written.
+///
+/// # Safety
+/// As `bas_controller_init`; `model` and `calibration` are NULL or point to readable
+/// values.
+#[no_mangle]
+pub unsafe extern "C" fn bas_controller_init_with(
+    mem: *mut c_void,
+    mem_size: usize,
+    blob: *const u8,
+    len: usize,
+    model: *const BasCostModel,
+    calibration: *const BasCalibration,
+    out: *mut *mut BasController,
+) -> BasStatus {
+    // SAFETY: this function's contract is `init`'s.
+    unsafe { init(mem, mem_size, blob, len, model, calibration, out) }
+}
+
+/// The controller's cost model, in the cycles it budgets (`BAS_OK`, or
+/// `BAS_ERR_NULL_POINTER`).
+///
+/// # Safety
+/// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere; `out`
+/// is NULL or points to a writable `bas_cost_model`.
+#[no_mangle]
+pub unsafe extern "C" fn bas_controller_cost_model(
+    ctl: *const BasController,
+    out: *mut BasCostModel,
+) -> BasStatus {
+    // SAFETY: NULL or valid pointers (the caller's contract).
+    match unsafe { (ctl.as_ref(), out.as_mut()) } {
+        (Some(c), Some(o)) => {
+            *o = BasCostModel::of(c.inner.cost_model());
             BAS_OK
         }
-        Err(e) => load_status(e),
+        _ => BAS_ERR_NULL_POINTER,
+    }
+}
+
+/// Makes `model` the controller's cost model from its next decision on (a model
+/// calibrated on the board). The measured calibration stays, but for its `scaled`
+/// part, which belonged to the old model. `BAS_OK`, or `BAS_ERR_NULL_POINTER`.
+///
+/// # Safety
+/// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere;
+/// `model` is NULL or points to a readable `bas_cost_model`.
+#[no_mangle]
+pub unsafe extern "C" fn bas_controller_set_cost_model(
+    ctl: *mut BasController,
+    model: *const BasCostModel,
+) -> BasStatus {
+    // SAFETY: NULL or valid pointers (the caller's contract).
+    match unsafe { (ctl.as_mut(), model.as_ref()) } {
+        (Some(c), Some(m)) => {
+            c.inner.set_cost_model(m.model());
+            BAS_OK
+        }
+        _ => BAS_ERR_NULL_POINTER,
+    }
+}
+
+/// The fitted Cortex-M4F model (QEMU instruction counts) in cycles at
+/// `cycles_per_instruction_milli / 1000` cycles per instruction (rounded up), declaring
+/// `jitter_pct`, written to `*out`. The default model is this at 2000 and 0.
+/// `BAS_OK`, or `BAS_ERR_NULL_POINTER`.
+///
+/// # Safety
+/// `out` is NULL or points to a writable `bas_cost_model`.
+#[no_mangle]
+pub unsafe extern "C" fn bas_cost_model_cortex_m4f(
+    cycles_per_instruction_milli: u32,
+    jitter_pct: u8,
+    out: *mut BasCostModel,
+) -> BasStatus {
+    // SAFETY: NULL or a writable value (the caller's contract).
+    let Some(out) = (unsafe { out.as_mut() }) else {
+        return BAS_ERR_NULL_POINTER;
+    };
+    let m = CostModel::CORTEX_M4F_INSTRUCTIONS
+        .scaled_ratio(cycles_per_instruction_milli, 1000)
+        .with_jitter(jitter_pct);
+    *out = BasCostModel::of(&m);
+    BAS_OK
+}
+
+/// Writes the controller's calibration (what it has measured of its queries) to
+/// `*out`. `BAS_OK`, or `BAS_ERR_NULL_POINTER`.
+///
+/// # Safety
+/// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere; `out`
+/// is NULL or points to a writable `bas_calibration`.
+#[no_mangle]
+pub unsafe extern "C" fn bas_calibration_get(
+    ctl: *const BasController,
+    out: *mut BasCalibration,
+) -> BasStatus {
+    // SAFETY: NULL or valid pointers (the caller's contract).
+    match unsafe { (ctl.as_ref(), out.as_mut()) } {
+        (Some(c), Some(o)) => {
+            let q = c.inner.query_costs();
+            *o = BasCalibration {
+                max: q.max,
+                min: q.min,
+                scaled: q.scaled,
+            };
+            BAS_OK
+        }
+        _ => BAS_ERR_NULL_POINTER,
+    }
+}
+
+/// Restores a calibration saved by `bas_calibration_get` (all zeros forgets what was
+/// measured). `BAS_OK`; `BAS_ERR_INCONSISTENT` when it cannot be measurements (the
+/// controller then keeps its own); `BAS_ERR_NULL_POINTER`.
+///
+/// # Safety
+/// `ctl` is NULL or a controller from `bas_controller_init` not in use elsewhere; `cal`
+/// is NULL or points to a readable `bas_calibration`.
+#[no_mangle]
+pub unsafe extern "C" fn bas_calibration_set(
+    ctl: *mut BasController,
+    cal: *const BasCalibration,
+) -> BasStatus {
+    // SAFETY: NULL or valid pointers (the caller's contract).
+    match unsafe { (ctl.as_mut(), cal.as_ref()) } {
+        (Some(c), Some(k)) => match c.inner.set_query_costs(k.costs()) {
+            Ok(()) => BAS_OK,
+            Err(e) => calibration_status(e),
+        },
+        _ => BAS_ERR_NULL_POINTER,
     }
 }
 
@@ -624,6 +940,7 @@ fn safe_decision(p: &Policy<'_>) -> BasDecision {
         n_actions: safe.len() as u8,
         bits: 0,
         truncated: false,
+        late: false,
     }
 }
 
@@ -641,6 +958,7 @@ fn write_decision(d: &Decision, out: &mut BasDecision) {
         n_actions: d.action.len() as u8,
         bits: d.bits,
         truncated: d.truncated,
+        late: d.late,
     };
 }
 

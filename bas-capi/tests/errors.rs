@@ -13,7 +13,10 @@ use std::collections::BTreeSet;
 use std::ffi::CStr;
 use std::fmt::{Debug, Display};
 
-use bas_capi::{bas_strerror, decide_status, load_status, BasStatus, DECIDE_ERRORS, LOAD_ERRORS};
+use bas_capi::{
+    bas_strerror, calibration_status, decide_status, load_status, BasStatus, CALIBRATION_ERRORS,
+    DECIDE_ERRORS, LOAD_ERRORS,
+};
 
 fn text(code: i32) -> String {
     // SAFETY: bas_strerror returns a static NUL-terminated string for every code.
@@ -64,8 +67,11 @@ fn every_runtime_error_has_its_own_code_and_text() {
     for (e, status) in DECIDE_ERRORS {
         check(&e, status, decide_status(e), &mut codes);
     }
+    for (e, status) in CALIBRATION_ERRORS {
+        check(&e, status, calibration_status(e), &mut codes);
+    }
     // Stable numbers: 1 to 24 as before the split into two types, 25 retired.
-    let expected: Vec<i32> = (1..=24).chain([26]).collect();
+    let expected: Vec<i32> = (1..=24).chain([26, 27]).collect();
     assert_eq!(codes.iter().copied().collect::<Vec<_>>(), expected);
     assert_eq!(text(BasStatus::BAS_OK as i32), "ok");
     for s in [
@@ -119,5 +125,14 @@ fn the_tables_cover_the_runtime_source() {
         declared("DecideError"),
         decide,
         "DecideError and DECIDE_ERRORS differ"
+    );
+    let calibration: Vec<String> = CALIBRATION_ERRORS
+        .iter()
+        .map(|(e, _)| format!("{e:?}"))
+        .collect();
+    assert_eq!(
+        declared("CalibrationError"),
+        calibration,
+        "CalibrationError and CALIBRATION_ERRORS differ"
     );
 }

@@ -97,6 +97,11 @@ impl CycleCounter for Counter {
             Counter::Sim(c) => c.charge(cycles),
         }
     }
+
+    #[inline]
+    fn is_model(&self) -> bool {
+        matches!(self, Counter::Sim(_))
+    }
 }
 
 static mut MARK: u32 = 0;

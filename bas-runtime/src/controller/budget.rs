@@ -48,6 +48,15 @@ pub trait CycleCounter {
     /// counter ignores it; a simulated one advances by it.
     #[inline]
     fn charge(&mut self, _cycles: u32) {}
+
+    /// Whether the counter advances by exactly the modelled cycles charged to it (the
+    /// model's own counter, [`SimCounter`]): then the model cannot be wrong about it, and
+    /// a first query needs only its modelled cost rather than [`FIRST_QUERY_FACTOR`]
+    /// times it. A hardware counter keeps the default, `false`.
+    #[inline]
+    fn is_model(&self) -> bool {
+        false
+    }
 }
 
 /// A deterministic counter that advances only by the modelled cycles charged to it.
@@ -77,6 +86,11 @@ impl CycleCounter for SimCounter {
     #[inline]
     fn charge(&mut self, cycles: u32) {
         self.cycles = self.cycles.wrapping_add(cycles);
+    }
+
+    #[inline]
+    fn is_model(&self) -> bool {
+        true
     }
 }
 
@@ -157,7 +171,11 @@ pub const MAX_JITTER_PCT: u8 = 90;
 /// Before a controller has measured a query, it starts one only if the model's query
 /// cost times this factor fits the budget: a counter up to this many times slower per
 /// query than the model cannot make the first query overrun. (A fixed part measured
-/// slower than modelled raises the bound further, by the same ratio.)
+/// slower than modelled raises the bound further, by the same ratio; the model's own
+/// counter, [`CycleCounter::is_model`], needs no factor.) A single-query controller
+/// (discrete, AAM) therefore makes no query on a budget below the fixed part plus this
+/// many queries until it is calibrated: by one decision with a larger budget (at
+/// start-up, say), or by restoring a saved [`QueryCosts`].
 pub const FIRST_QUERY_FACTOR: u32 = 2;
 
 impl CostModel {
@@ -319,14 +337,15 @@ impl QueryCosts {
     /// the fastest times `(100 + jitter_pct) / (100 - jitter_pct)`.
     #[inline]
     pub fn bound(&self, query: u32, jitter_pct: u8) -> u32 {
-        self.bound_with(query, jitter_factor(jitter_pct))
+        self.bound_with(query, jitter_factor(jitter_pct), FIRST_QUERY_FACTOR)
     }
 
-    /// [`bound`](Self::bound) with the jitter as its 16.16 factor.
+    /// [`bound`](Self::bound) with the jitter as its 16.16 factor, and `first` for the
+    /// first-query factor.
     #[inline]
-    pub(super) fn bound_with(&self, query: u32, jitter_factor: u32) -> u32 {
+    pub(super) fn bound_with(&self, query: u32, jitter_factor: u32, first: u32) -> u32 {
         if self.max == 0 {
-            query.saturating_mul(FIRST_QUERY_FACTOR).max(self.scaled)
+            query.saturating_mul(first).max(self.scaled)
         } else {
             let spread = self.max.saturating_add(self.max.saturating_sub(self.min));
             let jitter = (self.min as u64 * jitter_factor as u64) >> 16;
@@ -351,6 +370,8 @@ pub(super) struct Clock {
     pub(super) fixed: u32,
     /// The declared jitter as a 16.16 factor ([`CostModel::jitter_pct`]).
     pub(super) jitter: u32,
+    /// The first-query factor: [`FIRST_QUERY_FACTOR`], or 1 on the model's own counter.
+    pub(super) first: u32,
     /// The controller's measurements, updated by this decision's queries.
     pub(super) costs: QueryCosts,
     /// When the last query started, if one did and has not been measured yet.
@@ -370,9 +391,11 @@ impl Clock {
             Some(t) => self.costs.observe(now.wrapping_sub(t)),
             None => self.costs.observe_fixed(self.cost, self.fixed, elapsed),
         }
-        let bound = self.costs.bound_with(self.cost, self.jitter);
-        self.start_query = Some(now);
-        elapsed.saturating_add(bound) <= self.budget
+        let bound = self.costs.bound_with(self.cost, self.jitter, self.first);
+        let fits = elapsed.saturating_add(bound) <= self.budget;
+        // A refused query is not measured: the decision's tail is not a query's cost.
+        self.start_query = if fits { Some(now) } else { None };
+        fits
     }
 
     /// Charges a finished query.

@@ -393,6 +393,11 @@ impl<'a> Controller<'a> {
             cost: self.query_cost,
             fixed: self.decide_cost,
             jitter: jitter_factor(self.model.jitter_pct),
+            first: if counter.is_model() {
+                1
+            } else {
+                budget::FIRST_QUERY_FACTOR
+            },
             costs: self.costs,
             start_query: None,
         };

@@ -385,9 +385,6 @@ fn sequential_is_anytime_under_a_budget() {
 fn bits_per_variable_of_the_joint_search() {
     let blob = testkit::tracking_bas(&[5, 3]).to_blob().unwrap();
     let mut ctl = controller(&blob);
-    // Calibrated first, so that a budget for one query affords it.
-    ctl.decide(&[0.2, 0.1], UNLIMITED, &mut SimCounter::new())
-        .unwrap();
     for k in 0..=5u32 {
         let d = ctl
             .decide(&[0.2, 0.1], ctl.budget_for(k), &mut SimCounter::new())

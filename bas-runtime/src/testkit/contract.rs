@@ -66,7 +66,6 @@ impl<'a> Oracle<'a> {
         }
         let sd = self.ctl.policy().state_dim();
         let mut clock = SimCounter::new();
-        let costs = self.ctl.query_costs();
         let d = match self.ctl.decide(state, budget, &mut clock) {
             Ok(d) => d,
             Err(e) => {
@@ -81,17 +80,6 @@ impl<'a> Oracle<'a> {
         };
         self.check(&d, state, budget, clock.cycles());
         if !matches!(self.kind, ControllerKind::Aam { .. }) {
-            // A decision that calibrated the controller may let the next one start a
-            // query the first did not (its bound no longer the model's first-query
-            // factor); the one after that must repeat it.
-            let d = if self.ctl.query_costs() == costs {
-                d.clone()
-            } else {
-                let mut clock = SimCounter::new();
-                let d = self.ctl.decide(state, budget, &mut clock).unwrap();
-                self.check(&d, state, budget, clock.cycles());
-                d
-            };
             let again = self.ctl.decide(state, budget, &mut SimCounter::new());
             // Bit-identical (NaN-free: actions are clamped into finite ranges).
             assert_eq!(again.as_ref().ok(), Some(&d), "not deterministic");
