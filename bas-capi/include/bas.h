@@ -78,7 +78,9 @@
 #define BAS_CONTROLLER_ALIGN 8
 #endif
 
-
+// Before a controller has measured a query (no calibration), it starts one only if the
+// model's query cost times this factor fits the budget.
+#define BAS_FIRST_QUERY_FACTOR 2
 
 // A status code: `BAS_OK` (0) or what went wrong. Returned by every fallible entry
 // point; `bas_strerror` gives its text.

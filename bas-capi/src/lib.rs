@@ -476,7 +476,8 @@ impl BasCalibration {
 
 /// Before a controller has measured a query (no calibration), it starts one only if the
 /// model's query cost times this factor fits the budget.
-pub const BAS_FIRST_QUERY_FACTOR: u32 = bas_runtime::FIRST_QUERY_FACTOR;
+pub const BAS_FIRST_QUERY_FACTOR: u32 = 2;
+const _: () = assert!(BAS_FIRST_QUERY_FACTOR == bas_runtime::FIRST_QUERY_FACTOR);
 
 /// A free-running cycle counter: returns the current count (it may wrap; only
 /// differences are used). `user` is the pointer given to `bas_decide`. Called at the

@@ -23,8 +23,9 @@ use bas_runtime::{Controller, CycleCounter, Decision, Policy, SimCounter, UNLIMI
 /// What `host_test.c` uses for its `f` mode.
 const FAKE_STEP: u32 = 1000;
 const FAKE_BUDGET: u32 = 5500;
-/// Checks `host_test.c`'s `check_errors` makes; the test fails if it made fewer.
-const C_CHECKS: u32 = 141;
+/// Checks `host_test.c` makes (`check_errors`, and `check_stress` on every blob); the
+/// test fails if it made another number: 165 in `check_errors`, 57 per blob.
+const C_CHECKS: u32 = 165 + 57 * 10;
 
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -109,10 +110,11 @@ impl CycleCounter for Fake {
 
 fn line(bi: usize, si: usize, mode: &str, d: &Decision) -> String {
     let mut s = format!(
-        "R {bi} {si} {mode} 0 {} {} {} {}",
+        "R {bi} {si} {mode} 0 {} {} {} {} {}",
         d.bits,
         d.queries,
         u8::from(d.truncated),
+        u8::from(d.late),
         d.action.len()
     );
     for a in &d.action {
@@ -174,6 +176,10 @@ fn c_program_decides_as_the_rust_runtime() {
         ),
         ("car-trees-bas8.bas", "car-on-hill.states"),
         ("trained-pendulum-bas8-exact.bas", "pendulum.states"),
+        // Every controller kind: the budget stress runs on each blob too.
+        ("pendulum-exhaustive256-exact.bas", "pendulum.states"),
+        ("pendulum-seq8-exact.bas", "pendulum.states"),
+        ("car-compact-trees-levels8.bas", "car-on-hill.states"),
     ];
     let mut input = String::new();
     let mut want = Vec::new();
