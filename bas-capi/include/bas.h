@@ -8,8 +8,27 @@
  * Memory: the library allocates nothing and has no global state. A controller lives in
  * memory you give to bas_controller_init (BAS_CONTROLLER_SIZE bytes aligned to
  * BAS_CONTROLLER_ALIGN; a bas_controller_storage is both) and borrows the policy blob,
- * which must stay valid and unchanged while the controller is used. A decision needs
- * under 1 KiB of stack on a Cortex-M4F and no other memory.
+ * which must stay valid and unchanged while the controller is used. A decision needs at
+ * most 1,280 bytes of stack on a Cortex-M4F (the bound the firmware parity test holds
+ * every committed blob to; the bicycle's BAS blobs take over 1 KiB) and no other memory.
+ *
+ * Budgets: a decide function reads its counter at the start, before every query and
+ * once after the last. It starts a query only if the cycles spent plus a bound on one
+ * query fit the budget. The bound is learned per controller (the slowest query measured
+ * plus the spread to the fastest, and at least the fastest times (100 + j) / (100 - j)
+ * for the jitter j the cost model declares, bas_cost_model.jitter_pct). Guarantee: if
+ * every query costs within j% of some steady cost on the counter, a controller that has
+ * measured one query never ends a decision past its budget, unless the budget is below
+ * the decision's fixed part. Before its first measurement a controller starts a query
+ * only if BAS_FIRST_QUERY_FACTOR (2) times the model's cost fits (the model's own
+ * counter, bas_decide_modelled, needs no factor), so the first decision holds on any
+ * counter up to 2x the model per query. What cannot be met is reported: bas_decision.late
+ * is set when the budget was below the fixed part or the counter measured more cycles
+ * than the budget. Calibrate at start-up (one decision with BAS_UNLIMITED: a discrete or
+ * AAM controller makes no query under a budget below its fixed part plus two modelled
+ * queries until then), or save bas_calibration_get and restore it with
+ * bas_calibration_set or bas_controller_init_with; bas_cost_model_cortex_m4f and
+ * bas_controller_set_cost_model set a model in the board's measured cycles.
  *
  * Threads and interrupts: every function is reentrant. A controller is not: use each
  * controller from one execution context at a time (one thread, or one interrupt
