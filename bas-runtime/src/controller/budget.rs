@@ -161,7 +161,8 @@ pub struct CostModel {
 #[inline]
 pub(super) fn jitter_factor(jitter_pct: u8) -> u32 {
     let j = u32::from(jitter_pct.min(MAX_JITTER_PCT));
-    ((100 + j) << 16) / (100 - j)
+    // `max` lets the compiler see no division by zero (no panic path).
+    ((100 + j) << 16) / (100 - j).max(10)
 }
 
 /// The largest [`CostModel::jitter_pct`] that counts: at 90% the bound is 19 times the

@@ -285,3 +285,46 @@ fn an_exhaustive_scan_cut_short_reports_what_it_scanned() {
         .unwrap();
     assert_eq!((d.queries, d.bits, d.truncated), (256, 8, false));
 }
+
+#[test]
+fn the_bound_is_what_the_contract_says() {
+    let mut c = QueryCosts::default();
+    // Before a measurement: the first-query factor times the model.
+    assert_eq!(c.bound(1000, 0), FIRST_QUERY_FACTOR * 1000);
+    c.observe_fixed(1000, 500, 1500);
+    assert_eq!(
+        c.bound(1000, 0),
+        3000,
+        "the fixed part 3x slower scales the first bound"
+    );
+    c.observe(100);
+    // One query measured: the fixed part's scaling no longer floors it.
+    assert_eq!(c.bound(1000, 0), 100);
+    // Declared ±50%: three times the fastest; ±20%: 1.5 times.
+    assert_eq!(c.bound(1000, 50), 300);
+    assert_eq!(c.bound(1000, 20), 150);
+    // Beyond 90% counts as 90%: 19 times.
+    assert_eq!(c.bound(1000, 200), c.bound(1000, 90));
+    assert!((1899..=1900).contains(&c.bound(1000, 90)));
+    // Slowest plus spread.
+    c.observe(160);
+    assert_eq!(c.bound(1000, 0), 220);
+}
+
+#[test]
+fn only_the_models_own_counter_skips_the_first_query_factor() {
+    let blob = testkit::pendulum_bas(8, MathKernel::Exact)
+        .to_blob()
+        .unwrap();
+    let one = controller(&blob).budget_for(1);
+    let d = controller(&blob)
+        .decide(&[0.1, 0.0], one, &mut SimCounter::new())
+        .unwrap();
+    assert_eq!((d.queries, d.late), (1, false));
+    // A counter that charges exactly the model but is not the model's: the factor holds.
+    let mut exact = StressCounter::new((1, 1), (1, 1), 0, 1, 0);
+    let d = controller(&blob)
+        .decide(&[0.1, 0.0], one, &mut exact)
+        .unwrap();
+    assert_eq!((d.queries, d.late), (0, false));
+}
