@@ -123,12 +123,17 @@ impl<'a> Oracle<'a> {
         if budget == 0 {
             assert_eq!(d.queries, 0, "queries under a zero budget");
         }
-        // The budget contract, with the model's own counter.
+        // The budget contract, with the model's own counter, and its report.
         if budget != UNLIMITED {
             assert!(
                 spent <= budget.max(self.ctl.decide_cycles()),
                 "spent {spent} of {budget}"
             );
         }
+        assert_eq!(
+            d.late,
+            spent > budget || budget < self.ctl.decide_cycles(),
+            "late flag: spent {spent} of {budget}"
+        );
     }
 }
