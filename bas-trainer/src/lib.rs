@@ -22,6 +22,7 @@ pub mod error;
 pub mod expand;
 #[cfg(feature = "experiments")]
 pub mod experiment;
+pub mod export;
 pub mod fqi;
 pub mod inspect;
 pub mod logged;

@@ -54,9 +54,14 @@ impl Logged {
 /// The trimmed header of `path`.
 pub fn header_of(path: &Path) -> Result<Vec<String>> {
     let file = std::fs::File::open(path).map_err(|e| TrainError::io(path, e))?;
+    header_from(file, path)
+}
+
+/// The trimmed header of the CSV text `input`; `path` names it in errors.
+fn header_from(input: impl std::io::Read, path: &Path) -> Result<Vec<String>> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
-        .from_reader(file);
+        .from_reader(input);
     let header: Vec<String> = rdr
         .headers()
         .map_err(|e| bad(path, 1, "1", e.to_string()))?
@@ -87,7 +92,19 @@ fn bad(path: &Path, line: u64, column: &str, message: String) -> TrainError {
 /// a `problem`, the actions must lie in its ranges. Errors name the line and the column;
 /// nothing is returned on error.
 pub fn read(path: &Path, names: &Columns, problem: Option<&Problem>) -> Result<Logged> {
-    let header = header_of(path)?;
+    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+    read_bytes(&bytes, path, names, problem)
+}
+
+/// [`read`] of CSV text already in memory (a table built by a binding, say); `path`
+/// names it in errors.
+pub fn read_bytes(
+    bytes: &[u8],
+    path: &Path,
+    names: &Columns,
+    problem: Option<&Problem>,
+) -> Result<Logged> {
+    let header = header_from(bytes, path)?;
     let mut index: HashMap<&str, usize> = HashMap::new();
     for (i, h) in header.iter().enumerate() {
         if index.insert(h.as_str(), i).is_some() {
@@ -185,12 +202,11 @@ pub fn read(path: &Path, names: &Columns, problem: Option<&Problem>) -> Result<L
         .map(|(h, _)| h.clone())
         .collect();
 
-    let file = std::fs::File::open(path).map_err(|e| TrainError::io(path, e))?;
     // Flexible, so that a short row is reported by the check below, naming its column.
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(true)
-        .from_reader(file);
+        .from_reader(bytes);
     let mut rows: Vec<Transition> = Vec::new();
     let (mut terminated, mut truncated) = (0, 0);
     let mut lines: Vec<u64> = Vec::new();

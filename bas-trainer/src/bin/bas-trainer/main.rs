@@ -6,7 +6,6 @@
 #![deny(unsafe_code)]
 
 mod experiment;
-mod export;
 mod plots;
 mod report;
 
@@ -14,12 +13,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use bas_runtime::{ActionSpace, MathKernel, Policy, Skew};
-use bas_trainer::expand;
 use bas_trainer::logged::{self, Coverage, Logged};
 use bas_trainer::presets::ControllerChoice;
 use bas_trainer::problem::{paper_spec, Architecture, SettingError};
 use bas_trainer::samples::{collect_with_progress, Columns, Samples};
 use bas_trainer::{atomic, inspect, LearnerKind, Problem, Result, TrainConfig, TrainError};
+use bas_trainer::{expand, export};
 use clap::{Args, Parser, Subcommand};
 use firmware_sim::plants::{build, Domain, Plant, PlantConfig};
 

@@ -1,4 +1,4 @@
-//! `export --c`: a policy blob as a C header, a view of the blob for C projects.
+//! A policy blob as a C header (`bas-trainer export --c`), a view of the blob for C projects.
 //!
 //! The bytes are the blob's, unchanged; the `#define`s and the comment block are read
 //! from the blob (dimensions, action ranges, normalisation), with the variables' names,
@@ -6,8 +6,8 @@
 
 use std::fmt::Write;
 
+use crate::Problem;
 use bas_runtime::{ControllerKind, Policy};
-use bas_trainer::Problem;
 
 /// The header for `blob` (already checked as `policy`), its symbols prefixed `name`.
 pub fn c_header(
