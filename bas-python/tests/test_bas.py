@@ -276,3 +276,44 @@ def test_gym_helpers_on_pendulum(problem, pendulum_data):
     lo, hi = r["ci95"]
     assert lo < r["mean_return"] < hi and np.isfinite(r["ci95_half_width"])
     assert r["mean_return"] == pytest.approx(np.mean(r["returns"]))
+
+
+def test_minari_dataset_trains_as_its_arrays(problem, tmp_path, monkeypatch):
+    gym = pytest.importorskip("gymnasium")
+    minari = pytest.importorskip("minari")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    env = gym.make("Pendulum-v1", max_episode_steps=30)
+    env.action_space.seed(4)
+    buffers = []
+    for e in range(3):
+        obs, _ = env.reset(seed=40 + e)
+        ep = {k: [] for k in ("observations", "actions", "rewards", "terminations", "truncations")}
+        ep["observations"].append(obs)
+        while True:
+            a = env.action_space.sample()
+            obs, r, terminated, truncated, _ = env.step(a)
+            for k, v in (("observations", obs), ("actions", a), ("rewards", r),
+                         ("terminations", terminated), ("truncations", truncated)):
+                ep[k].append(v)
+            if terminated or truncated:
+                break
+        buffers.append({k: np.asarray(v) for k, v in ep.items()})
+    from minari.data_collector import EpisodeBuffer
+
+    episodes = [EpisodeBuffer(id=i, **b) for i, b in enumerate(buffers)]
+    dataset = minari.create_dataset_from_buffers(
+        "bas-test/pendulum-v0", episodes, env=env, algorithm_name="random", author="bas tests",
+        author_email="-", description="3 random episodes", code_permalink="-")
+    # The same episodes as arrays, by hand: s from observations[:-1], s' from [1:].
+    arrays = {
+        "observations": np.concatenate([b["observations"][:-1] for b in buffers]),
+        "next_observations": np.concatenate([b["observations"][1:] for b in buffers]),
+        "actions": np.concatenate([b["actions"] for b in buffers]),
+        "rewards": np.concatenate([b["rewards"] for b in buffers]),
+        "terminated": np.concatenate([b["terminations"] for b in buffers]),
+        "truncated": np.concatenate([b["truncations"] for b in buffers]),
+    }
+    report = bas.check(problem, dataset)
+    assert report["coverage"]["rows"] == 90 and report["coverage"]["episodes"] == 3
+    assert report["coverage"]["truncated"] == 3
+    assert bas.train(problem, dataset).to_bytes() == bas.train(problem, arrays).to_bytes()
