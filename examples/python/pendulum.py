@@ -2,8 +2,8 @@
 check their coverage, train a BAS policy, evaluate it in Gymnasium, and export the blob
 and a C header for the firmware.
 
-    python examples/python/pendulum.py                 # 150 episodes, 100 evaluations
-    python examples/python/pendulum.py --small         # the CI's size: 30 and 20
+    python examples/python/pendulum.py           # 150 episodes, 100 evaluations: -185.2
+    python examples/python/pendulum.py --small   # the CI's size, 30 and 20: -673.2
 
 Needs `pip install ./bas-python gymnasium`. Every random draw is seeded: the same
 arguments give the same blob. The spec is the swing-up example's
@@ -22,8 +22,20 @@ import bas.gym
 
 REPO = Path(__file__).resolve().parents[2]
 SPEC = REPO / "bas-trainer/examples/swing_up/swing-up.toml"
-# Uniformly random torques on Pendulum-v1 score about -1,200 (README, "Python").
-RANDOM_RETURN = -1200.0
+
+
+class RandomTorques:
+    """The baseline: uniformly random torques (the action space's sampler, seeded)."""
+
+    def __init__(self, space, seed):
+        self.space = space
+        space.seed(seed)
+
+    def decide(self, state):
+        return self.space.sample()
+
+    def reset(self):
+        pass
 
 
 def main(argv=None):
@@ -34,7 +46,7 @@ def main(argv=None):
     p.add_argument("--small", action="store_true", help="30 episodes, 20 evaluations (CI)")
     p.add_argument("--floor", type=float, default=None,
                    help="fail unless the mean return is above this [default: none; "
-                        "--small: -900, above random's -1,200]")
+                        "--small: -900; random torques score -1,176]")
     p.add_argument("--out", type=Path, default=Path("pendulum-py"),
                    help="folder for the blob and the header [default: pendulum-py]")
     a = p.parse_args(argv)
@@ -59,9 +71,12 @@ def main(argv=None):
     print(f"trained in {time.time() - start:.0f} s: {policy}")
     # 4. Evaluate in Gymnasium, from its own reset, on seeds the log did not use.
     r = bas.gym.evaluate(policy, env, episodes=a.eval_episodes, seed=10_000 + a.seed)
-    lo, hi = r["ci95"]
-    print(f"mean return over {r['episodes']} episodes: {r['mean_return']:.1f} "
-          f"(95% CI {lo:.1f} to {hi:.1f}; random torques: about {RANDOM_RETURN:.0f})")
+    base = bas.gym.evaluate(RandomTorques(env.action_space, 0), env,
+                            episodes=a.eval_episodes, seed=10_000 + a.seed)
+    for who, x in (("the policy", r), ("random torques", base)):
+        lo, hi = x["ci95"]
+        print(f"{who}: mean return over {x['episodes']} episodes {x['mean_return']:.1f} "
+              f"(95% CI {lo:.1f} to {hi:.1f})")
     # 5. Export for the firmware.
     a.out.mkdir(parents=True, exist_ok=True)
     policy.save(a.out / "pendulum.bas")
