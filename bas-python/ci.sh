@@ -18,7 +18,7 @@ python -m pip install --quiet --upgrade pip
 
 step="pip install ./bas-python (a release build of the extension)"
 start=$SECONDS
-pip install --quiet ./bas-python pytest gymnasium pandas "minari[hdf5]" pillow
+pip install --quiet ./bas-python pytest gymnasium pandas "minari[hdf5]" pillow tqdm
 echo "pip install ./bas-python: $((SECONDS - start)) s"
 
 step="pytest bas-python/tests"

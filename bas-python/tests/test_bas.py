@@ -317,3 +317,16 @@ def test_minari_dataset_trains_as_its_arrays(problem, tmp_path, monkeypatch):
     assert report["coverage"]["rows"] == 90 and report["coverage"]["episodes"] == 3
     assert report["coverage"]["truncated"] == 3
     assert bas.train(problem, dataset).to_bytes() == bas.train(problem, arrays).to_bytes()
+
+
+def test_a_tqdm_bar_follows_training(problem, pendulum_data):
+    tqdm = pytest.importorskip("tqdm")
+    import io
+
+    bar = tqdm.tqdm(file=io.StringIO())  # a disabled bar would not count
+    policy = bas.train(problem, pendulum_data, progress=bar)
+    # LSPI's iterations are the units: the bar ends full.
+    iterations = policy.report["report"]["lspi"]["iterations"]
+    assert bar.total == 5 and bar.n == iterations > 0
+    with pytest.raises(TypeError, match="progress"):
+        bas.train(problem, pendulum_data, progress=42)
