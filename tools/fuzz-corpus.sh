@@ -20,7 +20,7 @@ need_fuzz() {
 
 seed() {
     (cd "$root" && BAS_WRITE_CORPUS="$root/fuzz/corpus/load_and_decide" \
-        cargo test -p bas-runtime --features testkit --test mutation write_fuzz_corpus -- --quiet)
+        cargo test -p bas-runtime --features testkit --test it mutation::write_fuzz_corpus -- --quiet)
 }
 
 replay() {

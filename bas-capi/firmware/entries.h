@@ -1,5 +1,5 @@
 /* The blobs and states the C firmware decides: entries.c is generated from
- * firmware/blobs/manifest.txt by tests/tests/firmware_parity.rs (states as exact f32
+ * firmware/blobs/manifest.txt by tests/tests/it/firmware_parity.rs (states as exact f32
  * bits, parsed by Rust as the Rust firmware's build.rs does). */
 #ifndef BAS_FW_ENTRIES_H
 #define BAS_FW_ENTRIES_H

@@ -2,7 +2,7 @@
  * The C firmware: bas-capi from C on an emulated Cortex-M4F (QEMU mps2-an386), the C
  * twin of the Rust firmware (firmware/src/main.rs). For every blob of
  * firmware/blobs/manifest.txt (entries.c, generated from it by
- * tests/tests/firmware_parity.rs) it places a controller, decides every committed state
+ * tests/tests/it/firmware_parity.rs) it places a controller, decides every committed state
  * with an unlimited budget through the DWT (bas_decide_dwt) and with the budget for 3
  * queries through the cost model's counter (bas_decide_modelled), and prints the Rust
  * firmware's lines over semihosting:

@@ -31,7 +31,7 @@ bash tools/panic-check/check.sh --capi-selftest
 section "C firmware on QEMU mps2-an386: parity with the host and the Rust firmware"
 # Builds the thumbv7em staticlib (cargo rustc --crate-type staticlib --profile
 # capi-release) and the C firmware (arm-none-eabi-gcc), runs it, compares.
-cargo test -p bas-e2e --test firmware_parity --locked c_firmware_matches_host_bit_for_bit -- --nocapture
+cargo test -p bas-e2e --test it --locked firmware_parity::c_firmware_matches_host_bit_for_bit -- --nocapture
 
 section "done"
 echo "capi CI passed"

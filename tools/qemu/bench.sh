@@ -7,6 +7,6 @@
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 cd "$ROOT"
-BAS_REQUIRE_QEMU=1 cargo test -p bas-e2e --test firmware_parity \
-    firmware_instruction_counts -- --ignored --nocapture --test-threads=1 2>/dev/null \
+BAS_REQUIRE_QEMU=1 cargo test -p bas-e2e --test it \
+    firmware_parity::firmware_instruction_counts -- --ignored --nocapture --test-threads=1 2>/dev/null \
     | sed -n '/^QEMU /,/^END-OF-BENCH/p' | sed '$d'

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # By hand: build the firmware, run it on QEMU's mps2-an386 (Cortex-M4F), and compare
-# every decision with the host runtime, bit for bit (tests/tests/firmware_parity.rs).
+# every decision with the host runtime, bit for bit (tests/tests/it/firmware_parity.rs).
 #   tools/qemu/run-parity.sh            # parity test (fails if QEMU or the target is missing)
 #   tools/qemu/run-parity.sh --raw      # only build and run the firmware, print its output
 set -euo pipefail
@@ -14,4 +14,4 @@ if [ "${1:-}" = "--raw" ]; then
 fi
 
 cd "$ROOT"
-BAS_REQUIRE_QEMU=1 cargo test -p bas-e2e --test firmware_parity -- --nocapture
+BAS_REQUIRE_QEMU=1 cargo test -p bas-e2e --test it firmware_parity:: -- --nocapture

@@ -23,4 +23,4 @@ t --domain double-integrator --algo lspi --controller bas --bits 8 --episodes 30
 t --domain car-on-hill --period 0.5 --algo fqi-trees --controller bas --bits 6 --trees 10 --fqi-iterations 40 --episodes 300 --out "$out/trained-car-trees-bas6.bas"
 ls -l "$out"/trained-*.bas
 # The pendulum episode's states come from the trained 8-bit policy: regenerate them.
-(cd "$root" && BAS_BLESS=1 cargo test -q -p bas-e2e --test firmware_parity generated_firmware_blobs_are_current >&2)
+(cd "$root" && BAS_BLESS=1 cargo test -q -p bas-e2e --test it firmware_parity::generated_firmware_blobs_are_current >&2)

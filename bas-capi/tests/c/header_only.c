@@ -1,5 +1,5 @@
 /* bas.h on its own, compiled with -std=c99 -Wall -Wextra -Werror -pedantic by
- * tests/header.rs: every declaration must be valid strict C. */
+ * tests/it/header.rs: every declaration must be valid strict C. */
 #include "bas.h"
 
 /* The storage type has the controller's size; its alignment is at least the

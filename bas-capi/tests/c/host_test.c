@@ -1,5 +1,5 @@
 /*
- * The C API from C, on the host: run by tests/host_c.rs, which compiles this file with
+ * The C API from C, on the host: run by tests/it/host_c.rs, which compiles this file with
  * -std=c99 -Wall -Wextra -Werror -pedantic, links it with the host libbas_capi.a, and
  * compares what it prints with the Rust runtime's decisions, bit for bit.
  *

@@ -11,7 +11,7 @@
     clippy::panic
 )]
 
-#[path = "../../fuzz/fuzz_targets/common.rs"]
+#[path = "../../../fuzz/fuzz_targets/common.rs"]
 mod common;
 
 #[test]

@@ -54,7 +54,7 @@ fn cc() -> Option<String> {
 }
 
 /// The host staticlib, `target/<profile>/libbas_capi.a` (this executable is
-/// `target/<profile>/deps/host_c-<hash>`). A test build leaves it in `deps/` under a
+/// `target/<profile>/deps/it-<hash>`). A test build leaves it in `deps/` under a
 /// hashed name, so it is built here, into the same target directory: cargo does
 /// nothing when it is current.
 fn staticlib() -> PathBuf {

@@ -1,7 +1,7 @@
 //! Tests of the `firmware-sim` binary: outputs parse and agree with the library; bad input
 //! gives one `error:` line and a non-zero exit, never a panic.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

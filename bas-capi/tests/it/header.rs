@@ -39,7 +39,7 @@ fn header_is_current() {
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
     assert!(
         committed == fresh,
-        "{} is stale: regenerate it with BAS_BLESS=1 cargo test -p bas-capi --test header",
+        "{} is stale: regenerate it with BAS_BLESS=1 cargo test -p bas-capi --test it header::",
         path.display()
     );
     // The parts a C user relies on are there.

@@ -2,7 +2,7 @@
 //! steps (and observed as Gymnasium observes it), its spec against its plant, and a fast
 //! BAS-LSPI run that must beat random torques by a clear margin through the real runtime.
 
-#[path = "../examples/swing_up/plant.rs"]
+#[path = "../../examples/swing_up/plant.rs"]
 mod plant;
 
 use std::f64::consts::PI;

@@ -2,7 +2,7 @@
 //! line written, one answer read, while the process keeps running. An answer that does not
 //! arrive within a timeout fails the test (an unflushed server would otherwise hang it).
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::PathBuf;

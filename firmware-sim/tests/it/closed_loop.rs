@@ -1,6 +1,6 @@
 //! Closed-loop tests: hand-written and runtime controllers against the plants.
 
-mod common;
+use crate::common;
 
 use bas_runtime::{Controller, Policy, UNLIMITED};
 use firmware_sim::closed_loop::{

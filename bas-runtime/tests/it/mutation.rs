@@ -8,7 +8,7 @@
 //! decisions that keep the contract ([`testkit::Oracle`]: an action inside every range or
 //! a typed error, the budget kept, ...), several times in a row (AAM keeps state).
 //! Figures are printed; see them with
-//! `cargo test -p bas-runtime --features testkit --test mutation -- --nocapture`.
+//! `cargo test -p bas-runtime --features testkit --test it mutation:: -- --nocapture`.
 //!
 //! The seeds ([`testkit::seeds`]) are written with the public `PolicySpec` writer, so
 //! this test needs the crate's `testkit` feature (the workspace test run has it through
