@@ -7,7 +7,7 @@ pub use bas_runtime::testkit::Rng;
 use bas_runtime::{Policy, UNLIMITED};
 
 /// One input of the `load_and_decide` target, also replayed on stable by
-/// `bas-runtime/tests/fuzz_corpus.rs`: 16 control bytes, then the blob. Control byte 0,
+/// `bas-runtime/tests/it/fuzz_corpus.rs`: 16 control bytes, then the blob. Control byte 0,
 /// bit 0: overwrite the blob's last 4 bytes with the CRC-32 of the rest before loading,
 /// so mutations reach the validation behind the checksum. Bytes 1..9 seed the
 /// state/budget generator; byte 9 is the number of `decide` calls (1 to 8).
