@@ -18,7 +18,7 @@ use firmware_sim::plants::{Plant, Termination};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const SPEC: &str = include_str!("../examples/swing_up/swing-up.toml");
+const SPEC: &str = include_str!("../../examples/swing_up/swing-up.toml");
 
 /// One step of the plant from `(theta, theta_dot)` with torque `u`.
 fn step(theta: f64, theta_dot: f64, u: f64) -> ([f64; 2], f64) {

@@ -5,10 +5,18 @@
 
 #![deny(unsafe_code)]
 
+#[cfg(feature = "experiments")]
 mod experiment;
 mod export;
+#[cfg(feature = "experiments")]
 mod plots;
 mod report;
+// The default build has no plotting stack: these commands then name the feature they need.
+#[cfg(not(feature = "experiments"))]
+#[path = "without_experiments.rs"]
+mod experiment;
+#[cfg(not(feature = "experiments"))]
+use experiment as plots;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
