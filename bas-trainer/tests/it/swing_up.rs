@@ -2,7 +2,7 @@
 //! steps (and observed as Gymnasium observes it), its spec against its plant, and a fast
 //! BAS-LSPI run that must beat random torques by a clear margin through the real runtime.
 
-#[path = "../examples/swing_up/plant.rs"]
+#[path = "../../examples/swing_up/plant.rs"]
 mod plant;
 
 use std::f64::consts::PI;
@@ -18,7 +18,7 @@ use firmware_sim::plants::{Plant, Termination};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const SPEC: &str = include_str!("../examples/swing_up/swing-up.toml");
+const SPEC: &str = include_str!("../../examples/swing_up/swing-up.toml");
 
 /// One step of the plant from `(theta, theta_dot)` with torque `u`.
 fn step(theta: f64, theta_dot: f64, u: f64) -> ([f64; 2], f64) {
