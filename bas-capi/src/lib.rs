@@ -3,7 +3,7 @@
 //! DWT cycle counter, or the cost model's deterministic counter.
 //!
 //! The C declarations are in `include/bas.h`, generated from this file by `cbindgen`
-//! (`tests/header.rs` fails when the committed header is stale; `BAS_BLESS=1` rewrites
+//! (`tests/it/header.rs` fails when the committed header is stale; `BAS_BLESS=1` rewrites
 //! it). How to use it from C is in the crate's `README.md`.
 //!
 //! Properties, as for the runtime: `no_std`, no allocator, no global or static mutable
@@ -216,7 +216,7 @@ pub const CALIBRATION_ERRORS: [(CalibrationError, BasStatus); 1] =
 pub fn calibration_status(e: CalibrationError) -> BasStatus {
     match e {
         CalibrationError::Inconsistent => BAS_ERR_INCONSISTENT,
-        // `CalibrationError` is non-exhaustive; tests/errors.rs fails when a variant lands here.
+        // `CalibrationError` is non-exhaustive; tests/it/errors.rs fails when a variant lands here.
         _ => BAS_ERR_RUNTIME_OTHER,
     }
 }
@@ -248,7 +248,7 @@ pub fn load_status(e: LoadError) -> BasStatus {
         LoadError::NonFinite => BAS_ERR_NON_FINITE,
         LoadError::Capacity => BAS_ERR_CAPACITY,
         LoadError::Unsupported => BAS_ERR_UNSUPPORTED,
-        // `LoadError` is non-exhaustive; tests/errors.rs fails when a variant lands here.
+        // `LoadError` is non-exhaustive; tests/it/errors.rs fails when a variant lands here.
         _ => BAS_ERR_RUNTIME_OTHER,
     }
 }
@@ -259,7 +259,7 @@ pub fn decide_status(e: DecideError) -> BasStatus {
     match e {
         DecideError::StateLength => BAS_ERR_STATE_LENGTH,
         DecideError::NonFiniteState => BAS_ERR_NON_FINITE_STATE,
-        // `DecideError` is non-exhaustive; tests/errors.rs fails when a variant lands here.
+        // `DecideError` is non-exhaustive; tests/it/errors.rs fails when a variant lands here.
         _ => BAS_ERR_RUNTIME_OTHER,
     }
 }

@@ -193,7 +193,7 @@ impl CostModel {
     /// Origin: exact instruction counts of every decision of the blobs of
     /// `firmware/blobs` under QEMU 7.2 (`mps2-an386`, plugin `tools/qemu/insn_count.c`,
     /// `tools/qemu/bench.sh`), with the per-policy RBF cells of this version. Fitted by
-    /// `refit` in `tests/tests/firmware_parity.rs`: non-negative weighted least squares on each
+    /// `refit` in `tests/tests/it/firmware_parity.rs`: non-negative weighted least squares on each
     /// blob's *slowest* decision (relative error, the `pendulum-bas*` blobs weighted 3x),
     /// with the weight of any under-predicted blob raised until none is, then scaled so
     /// that every `budget_for(full)` is at least the slowest decision measured. Result:

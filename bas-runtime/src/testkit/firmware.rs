@@ -1,7 +1,7 @@
 //! The firmware parity test's generated policies (`firmware/blobs/manifest.txt`, origin
 //! `generated`): the committed blobs are these specs' bytes, so a builder here changes
 //! only with `BAS_BLESS=1` and the blobs. The bicycle's, which need the trainer's
-//! problem templates, stay in `tests/tests/firmware_parity.rs`.
+//! problem templates, stay in `tests/tests/it/firmware_parity.rs`.
 
 use std::vec;
 use std::vec::Vec;

@@ -620,7 +620,7 @@ impl Problem {
     /// The paper's problem for `domain`, from its spec file in `bas-trainer/specs/`.
     pub fn paper(domain: Domain) -> Problem {
         let (file, text) = paper_spec(domain);
-        // The shipped files are tested to load (tests/paper_specs.rs).
+        // The shipped files are tested to load (tests/it/paper_specs.rs).
         Problem::from_toml(text, file)
             .unwrap_or_else(|e| unreachable!("shipped spec {file} does not load: {e}"))
     }
