@@ -110,6 +110,18 @@ static unsigned char *read_file(const char *path, size_t *len)
     return buf;
 }
 
+/* Field by field: the struct's tail padding holds whatever the copy left there. */
+static int same_model(const bas_cost_model *a, const bas_cost_model *b)
+{
+    return a->decide == b->decide && a->per_input == b->per_input && a->query == b->query &&
+           a->per_centre_input == b->per_centre_input && a->exp_exact == b->exp_exact &&
+           a->exp_fast == b->exp_fast && a->sqrt_exact == b->sqrt_exact &&
+           a->sqrt_fast == b->sqrt_fast && a->per_term_factor == b->per_term_factor &&
+           a->per_weight == b->per_weight && a->per_tree_node == b->per_tree_node &&
+           a->per_block == b->per_block && a->per_action == b->per_action &&
+           a->jitter_pct == b->jitter_pct;
+}
+
 static int same_decision(const bas_decision *a, const bas_decision *b)
 {
     unsigned i;
@@ -423,7 +435,7 @@ static void check_errors(const unsigned char *blob, size_t len)
         bas_calibration cal, bad_cal = {10, 20, 0}, zero = {0, 0, 0};
         uint32_t b8;
         CHECK(bas_cost_model_cortex_m4f(2000, 0, &m) == BAS_OK);
-        CHECK(bas_controller_cost_model(ctl, &m2) == BAS_OK && memcmp(&m, &m2, sizeof m) == 0);
+        CHECK(bas_controller_cost_model(ctl, &m2) == BAS_OK && same_model(&m, &m2));
         CHECK(bas_cost_model_cortex_m4f(1000, 20, NULL) == BAS_ERR_NULL_POINTER);
         CHECK(bas_controller_cost_model(NULL, &m2) == BAS_ERR_NULL_POINTER);
         CHECK(bas_controller_cost_model(ctl, NULL) == BAS_ERR_NULL_POINTER);
