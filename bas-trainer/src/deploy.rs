@@ -104,12 +104,26 @@ impl Footprint {
         }
     }
 
-    /// Whether a complete decision fits `part` at a control period of `period_s`, with
-    /// the blob in its flash beside [`FIRMWARE_FLASH_BYTES`] of firmware and the
-    /// controller and stack in its RAM.
-    pub fn fits(&self, part: &Part, period_s: f64) -> bool {
+    /// Whether the blob fits `part`'s flash beside [`FIRMWARE_FLASH_BYTES`] of firmware.
+    pub fn fits_flash(&self, part: &Part) -> bool {
         self.blob_bytes + FIRMWARE_FLASH_BYTES <= part.flash_bytes
-            && self.controller_ram_bytes + self.stack_bytes <= part.ram_bytes
+    }
+
+    /// Whether the controller and `decide`'s stack fit `part`'s RAM.
+    pub fn fits_ram(&self, part: &Part) -> bool {
+        self.controller_ram_bytes + self.stack_bytes <= part.ram_bytes
+    }
+
+    /// Seconds a complete decision takes on `part`'s clock (cost model).
+    pub fn decision_seconds(&self, part: &Part) -> f64 {
+        f64::from(self.cycles) / part.clock_hz as f64
+    }
+
+    /// Whether the policy fits `part`'s flash and RAM and a complete decision fits a
+    /// control period of `period_s`.
+    pub fn fits(&self, part: &Part, period_s: f64) -> bool {
+        self.fits_flash(part)
+            && self.fits_ram(part)
             && f64::from(self.cycles) <= part.clock_hz as f64 * period_s
     }
 

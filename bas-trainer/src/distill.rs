@@ -125,6 +125,11 @@ impl Inputs {
     fn all(&self, f: &Forest, z: &[f32; MAX_INPUTS], s: &mut GridScratch, out: &mut [f32]) {
         f.predict_grid(&z[..self.k], self.sd, &self.grid, s, out);
     }
+
+    /// The best `F` over the grid actions from the state part of `z`.
+    fn best(&self, f: &Forest, z: &[f32; MAX_INPUTS], s: &mut GridScratch) -> f32 {
+        f.max_grid(&z[..self.k], self.sd, &self.grid, s)
+    }
 }
 
 /// Learns `F` by FQI on `samples` and fits the template's BAS blocks (`bas`: one block
@@ -215,12 +220,7 @@ pub fn fqi_trees_distilled(
                         return reward[i];
                     }
                     let best = match &g {
-                        None => f64::from(f.max_grid(
-                            &z_next[i][..inputs.k],
-                            inputs.sd,
-                            &inputs.grid,
-                            scratch,
-                        )),
+                        None => f64::from(inputs.best(&f, &z_next[i], scratch)),
                         Some(g) => {
                             inputs.all(&f, &z_next[i], scratch, qa);
                             inputs.all(g, &z_next[i], scratch, qb);

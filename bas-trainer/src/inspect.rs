@@ -2,7 +2,7 @@
 
 use bas_runtime::{Basis, ControllerKind, Policy, Skew};
 
-use crate::deploy::{Footprint, Part, FIRMWARE_FLASH_BYTES, PARTS};
+use crate::deploy::{Footprint, PARTS};
 use serde_json::{json, Value};
 
 /// The blob as JSON: controller, domain, discount, action spaces, math kernel, the basis
@@ -143,9 +143,9 @@ pub fn to_json(policy: &Policy<'_>, blob_len: usize) -> Value {
         },
         "parts": PARTS.iter().map(|p| json!({
             "part": p.name,
-            "flash": fw.blob_bytes + FIRMWARE_FLASH_BYTES <= p.flash_bytes,
-            "ram": fw.controller_ram_bytes + fw.stack_bytes <= p.ram_bytes,
-            "decision_seconds": decision_seconds(&fw, p),
+            "flash": fw.fits_flash(p),
+            "ram": fw.fits_ram(p),
+            "decision_seconds": fw.decision_seconds(p),
         })).collect::<Vec<_>>(),
         "domain": policy.domain(),
         "controller": controller,
@@ -188,8 +188,7 @@ pub fn summary(policy: &Policy<'_>, blob_len: usize) -> String {
         blob_len, fw.controller_ram_bytes, fw.stack_bytes, fw.queries, fw.instructions, fw.cycles
     ));
     for p in PARTS {
-        let flash = fw.blob_bytes + FIRMWARE_FLASH_BYTES <= p.flash_bytes;
-        let ram = fw.controller_ram_bytes + fw.stack_bytes <= p.ram_bytes;
+        let (flash, ram) = (fw.fits_flash(p), fw.fits_ram(p));
         s.push_str(&format!(
             "\n{} ({} KiB flash, {} KiB RAM, {} MHz): {}; a complete decision in {:.3} ms",
             p.name,
@@ -202,13 +201,8 @@ pub fn summary(policy: &Policy<'_>, blob_len: usize) -> String {
                 (true, false) => "the controller and its stack exceed its RAM",
                 (false, false) => "exceeds its flash and its RAM",
             },
-            1e3 * decision_seconds(&fw, p)
+            1e3 * fw.decision_seconds(p)
         ));
     }
     s
-}
-
-/// Seconds a complete decision takes on `part`'s clock (cost model).
-fn decision_seconds(fw: &Footprint, part: &Part) -> f64 {
-    f64::from(fw.cycles) / part.clock_hz as f64
 }
